@@ -10,7 +10,7 @@ PKGS=(
   libcmocka-dev
   ocl-icd-opencl-dev opencl-headers opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo
   libopencv-dev libopencv-contrib-dev
-  libeigen3-dev
+  libeigen3-dev nlohmann-json3-dev
   libusb-1.0-0-dev
   libgpiod-dev
   libcamera-dev
