@@ -1,0 +1,53 @@
+/*
+ * The other direction: what a port calls in the core.
+ *
+ * Boot and main loop (thread context):
+ *     core_init();                 // after clocks, timers, GPIO and transport are set up
+ *     for (;;) {
+ *         if (!core_task())        // runs every pending event; false when nothing is left
+ *             wait_for_interrupt();
+ *     }
+ *
+ * Upcalls (interrupt or thread context; they only post to lock-free single-producer queues
+ * and return at once): all core_isr_* calls of one port must come from one priority level
+ * (or from thread context with that level masked), because each queue has one producer.
+ * A full queue is counted and reported by the core, never blocks.
+ */
+#ifndef FRINGE_HAL_PORT_H
+#define FRINGE_HAL_PORT_H
+
+#include "hal/hal.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/** Starts (or restarts) the core: all outputs idle, configuration loaded from hal_nv. */
+void core_init(void);
+
+/**
+ * Runs every pending event and returns whether there may be more work right away (true) or
+ * the core waits for an upcall (false). Kicks the watchdog.
+ */
+bool core_task(void);
+
+/** The alarm armed with hal_alarm_set() fired; `now` is the tick it fired at. */
+void core_isr_alarm(uint64_t now);
+
+/** An edge on an input line: `asserted` is the new logical level, `tick` the capture time. */
+void core_isr_edge(hal_line_t line, bool asserted, uint64_t tick);
+
+/** Bytes received from the host, in order. */
+void core_isr_rx(const uint8_t *data, size_t len);
+
+/** The transport can accept bytes again after having refused some. */
+void core_isr_tx_ready(void);
+
+/** The host link closed (cable, socket). The core treats it like link silence. */
+void core_isr_link_down(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif
