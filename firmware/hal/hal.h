@@ -2,7 +2,7 @@
  * fringe trigger controller: the hardware abstraction contract.
  *
  * The core (firmware/core/) is hardware independent and talks to the board only through the
- * functions declared in firmware/hal/*.h. Every port (firmware/port/<name>/) implements all of
+ * functions declared in firmware/hal/hal_*.h. Every port (firmware/port/<name>/) implements all of
  * them; the core calls them from its task context (never from an interrupt). In the other
  * direction the port reports what happened by calling the upcalls in hal_port.h (from interrupt
  * or thread context); those only post to lock-free queues, the work runs in core_task().
@@ -27,12 +27,12 @@ extern "C" {
 
 /** Result of a HAL call. */
 typedef enum {
-    HAL_OK = 0,      /**< done */
-    HAL_ERR_BUSY,    /**< the resource is still in use (a pulse on that line is pending) */
-    HAL_ERR_LATE,    /**< the requested start time is already in the past (or too close) */
-    HAL_ERR_ARG,     /**< an argument is out of range (unknown line, zero width, ...) */
-    HAL_ERR_IO,      /**< the peripheral failed (non-volatile write, link) */
-    HAL_ERR_EMPTY,   /**< nothing stored (non-volatile settings never written) */
+    HAL_OK = 0,    /**< done */
+    HAL_ERR_BUSY,  /**< the resource is still in use (a pulse on that line is pending) */
+    HAL_ERR_LATE,  /**< the requested start time is already in the past (or too close) */
+    HAL_ERR_ARG,   /**< an argument is out of range (unknown line, zero width, ...) */
+    HAL_ERR_IO,    /**< the peripheral failed (non-volatile write, link) */
+    HAL_ERR_EMPTY, /**< nothing stored (non-volatile settings never written) */
 } hal_status_t;
 
 /**
@@ -62,7 +62,9 @@ typedef enum {
 #define HAL_LINE_BIT(l) (1u << (unsigned)(l))
 
 /** True when `l` is an output line. */
-static inline bool hal_line_is_output(hal_line_t l) { return (unsigned)l < HAL_OUTPUT_COUNT; }
+static inline bool hal_line_is_output(hal_line_t l) {
+    return (unsigned)l < HAL_OUTPUT_COUNT;
+}
 
 /** Short upper-case name of a line ("CAM_TRIG"), for logs and traces; "?" when out of range. */
 const char *hal_line_name(hal_line_t line);
