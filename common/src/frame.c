@@ -1,0 +1,201 @@
+/* Frame encoder and the byte-at-a-time frame decoder. */
+#include "fringe/frame.h"
+
+#include <string.h>
+
+#include "fringe/crc32c.h"
+#include "wire.h"
+
+void proto_header_write(const proto_header_t *h, uint8_t out[PROTO_HEADER_SIZE]) {
+    out[0] = h->version;
+    out[1] = h->type;
+    wr_u16(out + 2, h->seq);
+    out[4] = h->flags;
+    out[5] = 0;
+    wr_u16(out + 6, h->length);
+}
+
+void proto_header_read(const uint8_t in[PROTO_HEADER_SIZE], proto_header_t *h) {
+    h->version = in[0];
+    h->type = in[1];
+    h->seq = rd_u16(in + 2);
+    h->flags = in[4];
+    h->length = rd_u16(in + 6);
+}
+
+/* COBS-encodes the frame without materialising the raw bytes: header, payload and CRC are fed
+ * through one encoder state, so the caller needs only the output buffer. */
+typedef struct {
+    uint8_t *out;
+    size_t cap;     /* usable bytes (the delimiter is reserved outside) */
+    size_t o;       /* next write position */
+    size_t code_at; /* position of the open block's code byte */
+    uint8_t code;   /* 1 + bytes in the open block */
+    int just_full;  /* the last byte closed a full 254-byte block */
+    int error;
+} cobs_stream_t;
+
+static void cs_close(cobs_stream_t *s) {
+    s->out[s->code_at] = s->code;
+    s->code_at = s->o++;
+    s->code = 1;
+    if (s->code_at >= s->cap)
+        s->error = 1;
+}
+
+static void cs_put(cobs_stream_t *s, uint8_t b) {
+    if (s->error)
+        return;
+    s->just_full = 0;
+    if (b == 0) {
+        cs_close(s);
+        return;
+    }
+    if (s->o >= s->cap) {
+        s->error = 1;
+        return;
+    }
+    s->out[s->o++] = b;
+    if (++s->code == 0xFF) {
+        cs_close(s);
+        s->just_full = 1;
+    }
+}
+
+/* Returns the encoded length; a block closed by a full run needs no empty successor. */
+static size_t cs_finish(cobs_stream_t *s) {
+    if (s->just_full)
+        return s->code_at;
+    s->out[s->code_at] = s->code;
+    return s->o;
+}
+
+proto_status_t proto_frame_encode(const proto_header_t *h, const uint8_t *payload,
+                                  size_t payload_len, uint8_t *out, size_t cap, size_t *out_len) {
+    if (payload_len > PROTO_MAX_PAYLOAD)
+        return PROTO_ERR_TOO_BIG;
+    if (payload_len > 0 && payload == NULL)
+        return PROTO_ERR_FIELD;
+    if (cap < 2)
+        return PROTO_ERR_BUFFER;
+    proto_header_t hh = *h;
+    hh.length = (uint16_t)payload_len;
+    uint8_t head[PROTO_HEADER_SIZE];
+    proto_header_write(&hh, head);
+    uint32_t crc = proto_crc32c_init();
+    crc = proto_crc32c_update(crc, head, sizeof head);
+    if (payload_len)
+        crc = proto_crc32c_update(crc, payload, payload_len);
+    crc = proto_crc32c_final(crc);
+    uint8_t tail[PROTO_CRC_SIZE];
+    wr_u32(tail, crc);
+
+    cobs_stream_t s = {out, cap - 1, 1, 0, 1, 0, 0};
+    for (size_t i = 0; i < sizeof head; i++)
+        cs_put(&s, head[i]);
+    for (size_t i = 0; i < payload_len; i++)
+        cs_put(&s, payload[i]);
+    for (size_t i = 0; i < sizeof tail; i++)
+        cs_put(&s, tail[i]);
+    if (s.error)
+        return PROTO_ERR_BUFFER;
+    size_t n = cs_finish(&s);
+    out[n++] = 0x00;
+    *out_len = n;
+    return PROTO_OK;
+}
+
+void proto_decoder_init(proto_decoder_t *d, uint8_t *buf, size_t cap) {
+    memset(d, 0, sizeof *d);
+    d->buf = buf;
+    d->cap = cap;
+}
+
+void proto_decoder_reset(proto_decoder_t *d) {
+    d->fill = 0;
+    d->overflow = false;
+}
+
+static proto_rx_t finish_frame(proto_decoder_t *d) {
+    size_t n = 0;
+    proto_status_t st = proto_cobs_decode(d->buf, d->fill, d->buf, d->cap, &n);
+    d->fill = 0;
+    if (st != PROTO_OK) {
+        d->bad_cobs++;
+        return PROTO_RX_BAD_COBS;
+    }
+    if (n < PROTO_HEADER_SIZE + PROTO_CRC_SIZE) {
+        d->truncated++;
+        return PROTO_RX_TRUNCATED;
+    }
+    uint32_t want = rd_u32(d->buf + n - PROTO_CRC_SIZE);
+    if (proto_crc32c(d->buf, n - PROTO_CRC_SIZE) != want) {
+        d->crc_errors++;
+        return PROTO_RX_CRC_ERROR;
+    }
+    proto_header_read(d->buf, &d->header);
+    d->frame_len = n;
+    if (d->header.version != PROTO_VERSION) {
+        d->bad_version++;
+        return PROTO_RX_VERSION;
+    }
+    size_t have = n - PROTO_HEADER_SIZE - PROTO_CRC_SIZE;
+    if (have < d->header.length) {
+        d->truncated++;
+        return PROTO_RX_TRUNCATED;
+    }
+    if (have > d->header.length) {
+        d->bad_length++;
+        return PROTO_RX_LENGTH;
+    }
+    d->frames++;
+    return PROTO_RX_FRAME;
+}
+
+proto_rx_t proto_decoder_push(proto_decoder_t *d, uint8_t byte) {
+    if (byte != 0x00) {
+        if (d->fill < d->cap)
+            d->buf[d->fill++] = byte;
+        else
+            d->overflow = true;
+        return PROTO_RX_NONE;
+    }
+    if (d->overflow) {
+        d->overflow = false;
+        d->fill = 0;
+        d->too_big++;
+        return PROTO_RX_TOO_BIG;
+    }
+    if (d->fill == 0)
+        return PROTO_RX_NONE; /* empty frame: resync marker */
+    return finish_frame(d);
+}
+
+const proto_header_t *proto_decoder_header(const proto_decoder_t *d) {
+    return &d->header;
+}
+
+const uint8_t *proto_decoder_payload(const proto_decoder_t *d) {
+    return d->buf + PROTO_HEADER_SIZE;
+}
+
+proto_status_t proto_rx_status(proto_rx_t rx) {
+    switch (rx) {
+        case PROTO_RX_NONE:
+        case PROTO_RX_FRAME:
+            return PROTO_OK;
+        case PROTO_RX_CRC_ERROR:
+            return PROTO_ERR_CRC;
+        case PROTO_RX_TOO_BIG:
+            return PROTO_ERR_TOO_BIG;
+        case PROTO_RX_TRUNCATED:
+            return PROTO_ERR_TRUNCATED;
+        case PROTO_RX_BAD_COBS:
+            return PROTO_ERR_FRAME;
+        case PROTO_RX_LENGTH:
+            return PROTO_ERR_LENGTH;
+        case PROTO_RX_VERSION:
+            return PROTO_ERR_VERSION;
+    }
+    return PROTO_ERR_INTERNAL;
+}
