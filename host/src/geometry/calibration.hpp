@@ -1,6 +1,6 @@
-// Calibration of the camera-projector rig: the contract file of DESIGN.md (OpenCV FileStorage YAML).
-// Pixel centres are at integer coordinates in the camera and the projector alike (OpenCV convention);
-// lengths are millimetres; X_projector = R * X_camera + T.
+// Calibration of the camera-projector rig: the contract file of DESIGN.md (OpenCV FileStorage
+// YAML). Pixel centres are at integer coordinates in the camera and the projector alike (OpenCV
+// convention); lengths are millimetres; X_projector = R * X_camera + T.
 #pragma once
 
 #include <opencv2/core.hpp>
@@ -31,10 +31,14 @@ void save_calibration(const Calibration &calib, const std::string &path);
 void validate_calibration(const Calibration &calib, const std::string &where);
 
 // Pinhole + Brown-Conrady distortion (OpenCV's 5-coefficient model).
-// Pixel -> undistorted normalised coordinates (x/z, y/z); iterative, exact to ~1e-10.
+// Pixel -> undistorted normalised coordinates (x/z, y/z); iterative (Newton), the round trip is
+// exact to 1e-9 px; NaN where the distortion model cannot be inverted.
 cv::Point2d undistort_point(const Intrinsics &in, cv::Point2d pixel);
-// Point in the device's own frame (z > 0) -> distorted pixel.
+// Point in the device's own frame (z > 0) -> distorted pixel; NaN when z <= 0.
 cv::Point2d project_point(const Intrinsics &in, const cv::Point3d &X);
+// Undistorted normalised coordinates -> distorted normalised coordinates; `jacobian` (optional,
+// row-major 2x2) receives d(distorted) / d(undistorted).
+cv::Point2d distort_normalised(const Intrinsics &in, cv::Point2d xy, double *jacobian = nullptr);
 
 // Projector centre in the camera frame: -R^T T.
 cv::Point3d projector_centre(const Calibration &calib);
