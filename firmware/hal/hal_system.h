@@ -18,6 +18,17 @@ typedef enum {
     HAL_RESET_WATCHDOG,     /**< the watchdog expired */
 } hal_reset_cause_t;
 
+/** Identity of the board, reported to the host in INFO. */
+typedef struct {
+    char board[17];        /**< board name, NUL-terminated ("stm32f4-disco", "sim") */
+    uint32_t capabilities; /**< PROTO_CAP_* bits of fringe/proto.h (link kind, sim, ...) */
+    uint8_t uid[12];       /**< unique device id (zeros when the chip has none) */
+    uint32_t build_id;     /**< build identifier of the image (0 when unknown) */
+} hal_board_info_t;
+
+/** Fills `info` with this board's identity. */
+void hal_system_info(hal_board_info_t *info);
+
 /** The cause of the last reset (read once at boot; stable afterwards). */
 hal_reset_cause_t hal_system_reset_cause(void);
 

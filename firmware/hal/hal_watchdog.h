@@ -18,7 +18,11 @@ extern "C" {
  */
 void hal_watchdog_start(uint32_t timeout_ms);
 
-/** Restarts the watchdog countdown. The core calls this from core_task(). */
+/**
+ * Restarts the watchdog countdown. The core calls this from core_task(); the port's main loop
+ * must therefore run core_task() periodically even when idle (wake from sleep at least every
+ * 50 ms, e.g. with a SysTick interrupt).
+ */
 void hal_watchdog_kick(void);
 
 #ifdef __cplusplus
