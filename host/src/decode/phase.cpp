@@ -1,0 +1,223 @@
+// Phase-shifting algorithms. Every formula below is derived for I_n = A + B cos(phi + delta_n);
+// the tests check each against synthetic samples of known phase.
+#include "decode/phase.hpp"
+
+#include "core/error.hpp"
+
+#include <cmath>
+
+namespace fringe::decode {
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+
+struct Named {
+    PhaseAlgorithm id;
+    const char *name;
+    int frames;
+};
+const Named kAlgorithms[] = {
+    {PhaseAlgorithm::ThreeStep90, "3step-90", 3},  {PhaseAlgorithm::ThreeStep120, "3step-120", 3},
+    {PhaseAlgorithm::FourStep, "4step", 4},        {PhaseAlgorithm::Carre, "carre", 4},
+    {PhaseAlgorithm::Hariharan5, "hariharan5", 5}, {PhaseAlgorithm::SevenStep, "7step", 7},
+    {PhaseAlgorithm::EightStep, "8step", 8},       {PhaseAlgorithm::TwelveStep, "12step", 12},
+    {PhaseAlgorithm::NStep, "nstep", 0},
+};
+} // namespace
+
+double wrap_2pi(double phi) {
+    double w = std::fmod(phi, 2 * kPi);
+    if (w < 0)
+        w += 2 * kPi;
+    if (w >= 2 * kPi)
+        w = 0;
+    return w;
+}
+
+PhaseAlgorithm parse_algorithm(const std::string &name, const std::string &where) {
+    for (const auto &a : kAlgorithms)
+        if (name == a.name)
+            return a.id;
+    throw Error(where + ": unknown phase algorithm '" + name +
+                "' (known: 3step-90, 3step-120, 4step, carre, hariharan5, 7step, 8step, 12step, "
+                "nstep)");
+}
+
+const char *algorithm_name(PhaseAlgorithm a) {
+    for (const auto &n : kAlgorithms)
+        if (n.id == a)
+            return n.name;
+    return "?";
+}
+
+int algorithm_frames(PhaseAlgorithm a) {
+    for (const auto &n : kAlgorithms)
+        if (n.id == a)
+            return n.frames;
+    return 0;
+}
+
+void check_algorithm_steps(PhaseAlgorithm a, int steps, const std::string &where) {
+    const int need = algorithm_frames(a);
+    if (need == 0) {
+        if (steps < 3 || steps > 64)
+            throw Error(where + ": nstep needs 3 to 64 steps, got " + std::to_string(steps));
+    } else if (steps != need) {
+        throw Error(where + ": algorithm " + algorithm_name(a) + " needs " + std::to_string(need) +
+                    " steps, got " + std::to_string(steps));
+    }
+}
+
+std::vector<double> algorithm_shifts(PhaseAlgorithm a, int steps) {
+    std::vector<double> d(static_cast<size_t>(steps));
+    for (int k = 0; k < steps; ++k) {
+        double v = 0;
+        switch (a) {
+            case PhaseAlgorithm::ThreeStep90:
+            case PhaseAlgorithm::FourStep:
+                v = k * kPi / 2;
+                break;
+            case PhaseAlgorithm::ThreeStep120:
+            case PhaseAlgorithm::NStep:
+                v = 2 * kPi * k / steps;
+                break;
+            case PhaseAlgorithm::Carre:
+                v = (k - 1.5) * kPi / 2;
+                break; // -3a, -a, a, 3a; a = pi/4
+            case PhaseAlgorithm::Hariharan5:
+                v = (k - 2) * kPi / 2;
+                break;
+            case PhaseAlgorithm::SevenStep:
+                v = (k - 3) * kPi / 3;
+                break;
+            case PhaseAlgorithm::EightStep:
+                v = (k - 3.5) * kPi / 2;
+                break;
+            case PhaseAlgorithm::TwelveStep:
+                v = (k - 5.5) * kPi / 3;
+                break;
+        }
+        d[static_cast<size_t>(k)] = v;
+    }
+    return d;
+}
+
+bool algorithm_is_linear(PhaseAlgorithm a) {
+    return a != PhaseAlgorithm::Carre;
+}
+
+LinearEstimator linear_estimator(PhaseAlgorithm a, int steps) {
+    check_algorithm_steps(a, steps, "phase algorithm");
+    if (!algorithm_is_linear(a))
+        throw Error(std::string("phase algorithm ") + algorithm_name(a) + " is not linear");
+    const double r3 = std::sqrt(3.0);
+    std::vector<double> s, c; // B sin(phi) and B cos(phi) weights
+    switch (a) {
+        case PhaseAlgorithm::ThreeStep90: // I0 = A + B cos, I1 = A - B sin, I2 = A - B cos
+            s = {0.5, -1.0, 0.5};
+            c = {0.5, 0.0, -0.5};
+            break;
+        case PhaseAlgorithm::FourStep:
+            s = {0, -0.5, 0, 0.5};
+            c = {0.5, 0, -0.5, 0};
+            break;
+        case PhaseAlgorithm::Hariharan5: // 2(I1 - I3) = 4 B sin, 2 I2 - I0 - I4 = 4 B cos
+            s = {0, 0.5, 0, -0.5, 0};
+            c = {-0.25, 0, 0.5, 0, -0.25};
+            break;
+        case PhaseAlgorithm::SevenStep: // sqrt3 (I1 + I2 - I4 - I5) = 6 B sin
+            s = {0, r3 / 6, r3 / 6, 0, -r3 / 6, -r3 / 6, 0};
+            c = {-1.0 / 6, -1.0 / 6, 1.0 / 6, 2.0 / 6, 1.0 / 6, -1.0 / 6, -1.0 / 6};
+            break;
+        case PhaseAlgorithm::EightStep: { // weights / (32 sqrt 2)
+            const double k = 32 * std::sqrt(2.0);
+            s = {-1, -5, 11, 15, -15, -11, 5, 1};
+            c = {1, -5, -11, 15, 15, -11, -5, 1};
+            for (auto &v : s)
+                v /= k;
+            for (auto &v : c)
+                v /= k;
+            break;
+        }
+        case PhaseAlgorithm::TwelveStep: { // weights / (36 sqrt 3)
+            const double k = 36 * r3;
+            s = {0, -3, -3, 3, 9, 6, -6, -9, -3, 3, 3, 0};
+            c = {2, 1, -7, -11, -1, 16, 16, -1, -11, -7, 1, 2};
+            for (auto &v : s)
+                v *= r3 / k;
+            for (auto &v : c)
+                v /= k;
+            break;
+        }
+        case PhaseAlgorithm::ThreeStep120:
+        case PhaseAlgorithm::NStep:
+        default: {
+            const auto d = algorithm_shifts(a, steps);
+            for (int n = 0; n < steps; ++n) {
+                s.push_back(-2.0 / steps * std::sin(d[static_cast<size_t>(n)]));
+                c.push_back(2.0 / steps * std::cos(d[static_cast<size_t>(n)]));
+            }
+            break;
+        }
+    }
+    // Background: A = mean(I_n - B cos(phi + delta_n)), linear in the samples.
+    const auto d = algorithm_shifts(a, steps);
+    double mc = 0, ms = 0;
+    for (double v : d) {
+        mc += std::cos(v) / steps;
+        ms += std::sin(v) / steps;
+    }
+    LinearEstimator e;
+    for (int n = 0; n < steps; ++n) {
+        const size_t i = static_cast<size_t>(n);
+        e.s.push_back(static_cast<float>(s[i]));
+        e.c.push_back(static_cast<float>(c[i]));
+        e.a.push_back(static_cast<float>(1.0 / steps - mc * c[i] + ms * s[i]));
+    }
+    return e;
+}
+
+static PhaseSample carre(const double *I) {
+    // Shifts -3a, -a, a, 3a (a unknown, 0 < a < pi/2):
+    //   I0 - I3 = 2B sin(phi) sin(3a), I1 - I2 = 2B sin(phi) sin(a),
+    //   (I1 + I2) - (I0 + I3) = 8 B cos(phi) sin^2(a) cos(a)
+    //   [3(I1 - I2) - (I0 - I3)] [(I1 - I2) + (I0 - I3)] = 64 B^2 sin^2(phi) sin^4(a) cos^2(a)
+    // so tan(phi) = sqrt(|product|) / ((I1 + I2) - (I0 + I3)), sin(phi) of the sign of I1 - I2.
+    const double d03 = I[0] - I[3], d12 = I[1] - I[2];
+    const double den = (I[1] + I[2]) - (I[0] + I[3]);
+    const double prod = (3 * d12 - d03) * (d12 + d03);
+    double num = std::sqrt(std::fabs(prod));
+    if (d12 < 0)
+        num = -num;
+    PhaseSample out;
+    out.phase = wrap_2pi(std::atan2(num, den));
+    // Modulation and background at the nominal step a = pi/4.
+    const double sa = std::sin(kPi / 4), ca = std::cos(kPi / 4);
+    const double bs = d12 / (2 * sa), bc = den / (8 * sa * sa * ca);
+    out.modulation = std::hypot(bs, bc);
+    // mean of cos(phi + delta) over the four nominal shifts: cos(phi) (cos 3a + cos a) / 2
+    out.background = (I[0] + I[1] + I[2] + I[3]) / 4 - bc * (std::cos(3 * kPi / 4) + ca) / 2;
+    return out;
+}
+
+PhaseSample estimate_phase(PhaseAlgorithm a, const double *samples, int steps) {
+    if (a == PhaseAlgorithm::Carre) {
+        check_algorithm_steps(a, steps, "phase algorithm");
+        return carre(samples);
+    }
+    const LinearEstimator e = linear_estimator(a, steps);
+    double s = 0, c = 0, bg = 0;
+    for (int n = 0; n < steps; ++n) {
+        const size_t i = static_cast<size_t>(n);
+        s += e.s[i] * samples[n];
+        c += e.c[i] * samples[n];
+        bg += e.a[i] * samples[n];
+    }
+    PhaseSample out;
+    out.phase = wrap_2pi(std::atan2(s, c));
+    out.modulation = std::hypot(s, c);
+    out.background = bg;
+    return out;
+}
+
+} // namespace fringe::decode
