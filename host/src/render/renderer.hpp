@@ -111,6 +111,8 @@ class Renderer {
     std::vector<Tap> taps_;
     std::vector<std::uint32_t> offsets_;
     cv::Mat ambient_; // CV_32F: ambient term per camera pixel (DN)
+    std::vector<bool> level_used_;
+    int pad_ = 1; // zero border of the emitted-pattern images (covers the widest blur)
 };
 
 // ---- Rigs and the standard scene of the accuracy tests

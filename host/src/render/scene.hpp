@@ -15,11 +15,15 @@ namespace fringe::render {
 // ---- Materials ---------------------------------------------------------------------------------
 
 // Albedo texture over a shape's surface coordinates (u, v) in millimetres (see each shape).
+// Square (I, J) = (floor((u - origin.u) / s), floor((v - origin.v) / s)) is dark when I + J is
+// even (so square (0, 0) is dark), light otherwise. With `squares` > 0 only squares with
+// 0 <= I < squares.width and 0 <= J < squares.height are printed; the rest is the light margin.
 struct CheckerTexture {
-    double square_mm = 10.0;    // side of one square
-    double dark_albedo = 0.05;  // squares with (floor(u/s) + floor(v/s)) odd
-    double light_albedo = 0.85; // squares with an even sum (the square at u, v in [0, s) is light)
-    cv::Vec2d origin_mm{0, 0};  // (u, v) of a square corner
+    double square_mm = 10.0;
+    double dark_albedo = 0.05;
+    double light_albedo = 0.85;
+    cv::Vec2d origin_mm{0, 0}; // (u, v) of the outer corner of square (0, 0)
+    cv::Size squares{0, 0};    // printed squares (0 x 0: unbounded)
 };
 
 enum class MaterialKind {
@@ -42,6 +46,9 @@ struct Material {
 
 // Albedo of a material at surface coordinates (u, v) in mm.
 double albedo_at(const Material &m, cv::Vec2d uv);
+// Throws fringe::Error (prefixed with `where`) for an impossible material (albedo outside [0, 1],
+// non-positive square or mean free path, direct fraction outside [0, 1], non-finite values).
+void validate_material(const Material &m, const std::string &where);
 
 // ---- Shapes ------------------------------------------------------------------------------------
 
@@ -99,6 +106,31 @@ struct Scene {
     std::string name;
 };
 
+// Throws fringe::Error (prefixed with `where`) naming the object (index, id) and the field that
+// is impossible: non-positive radius, zero normal, axes not orthonormal, empty ranges, mesh
+// indices out of range, non-finite values, negative id, bad material.
+void validate_scene(const Scene &scene, const std::string &where);
+
+// ---- Ray casting -------------------------------------------------------------------------------
+
+struct Ray {
+    cv::Vec3d origin;
+    cv::Vec3d dir; // unit length
+};
+
+struct Hit {
+    double t = 0;     // distance along the ray (mm)
+    cv::Vec3d point;  // hit point
+    cv::Vec3d normal; // unit geometric normal (either side)
+    cv::Vec2d uv;     // surface coordinates (mm)
+    int object = -1;  // index into Scene::objects
+};
+
+// Nearest hit with t in (t_min, t_max). Meshes must have been built (Mesh::build).
+bool intersect(const Scene &scene, const Ray &ray, double t_min, double t_max, Hit &hit);
+// Whether anything lies on the ray with t in (t_min, t_max).
+bool occluded(const Scene &scene, const Ray &ray, double t_min, double t_max);
+
 // ---- Builders ----------------------------------------------------------------------------------
 
 // Pose of a board: columns of R are the board's x, y and normal axes in the camera frame; t is the
@@ -124,6 +156,12 @@ Object make_checkerboard(int id, int inner_cols, int inner_rows, double square_m
 // (j outer, i inner: the order cv::findChessboardCorners reports for a board seen upright).
 std::vector<cv::Point3d> checkerboard_corners(int inner_cols, int inner_rows, double square_mm,
                                               const Pose &pose);
+
+// A plane z = `z_mm` facing the camera (id 1).
+Scene flat_plane(double z_mm, double albedo = 0.7);
+// A plane through (0, 0, z_mm) turned by `tilt_x_deg` about the camera x axis, then `tilt_y_deg`
+// about the camera y axis (id 1).
+Scene tilted_plane(double z_mm, double tilt_x_deg, double tilt_y_deg, double albedo = 0.7);
 
 // Reads a PLY triangle mesh (ASCII or binary little endian; vertex x y z as float or double,
 // faces as vertex_indices / vertex_index lists, polygons fanned into triangles). Throws

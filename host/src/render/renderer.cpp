@@ -1,0 +1,451 @@
+// The virtual scanner's renderer: per-subsample geometry precomputed once, patterns rendered as
+// weighted bilinear taps into (blurred) emitted-pattern images.
+#include "render/renderer.hpp"
+
+#include "core/error.hpp"
+
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace fringe::render {
+
+namespace {
+
+constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
+
+// What one ray sees: the surface, its projector coordinate and how it is lit.
+struct Sample {
+    bool hit = false;
+    int object = -1;
+    cv::Vec3d X, n, dir; // point, normal facing the camera, camera ray direction (unit)
+    double albedo = 0;
+    bool in_front = false; // in front of the projector (z_p > 0)
+    cv::Point2d p;         // projector coordinate (distorted pixels)
+    bool lit = false;      // inside the projector image, facing it, not shadowed
+    double irradiance = 0; // cos(theta_p) * falloff (0 when not lit)
+};
+
+// Un-normalised tap before blur levels are chosen: sigma is the tail blur (projector px).
+struct RawTap {
+    float px, py, weight, sigma;
+};
+
+std::uint64_t splitmix64(std::uint64_t x) {
+    x += 0x9e3779b97f4a7c15ULL;
+    x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    x = (x ^ (x >> 27)) * 0x94d049bb133111ebULL;
+    return x ^ (x >> 31);
+}
+
+bool inside_projector(const geometry::Intrinsics &P, cv::Point2d p) {
+    return p.x >= -0.5 && p.y >= -0.5 && p.x <= P.width - 0.5 && p.y <= P.height - 0.5;
+}
+
+void opt_check(bool ok, const char *name, const std::string &what) {
+    if (!ok)
+        throw Error(std::string("render option ") + name + ": " + what);
+}
+
+} // namespace
+
+void validate_options(const RenderOptions &o) {
+    auto fin = [](double v) { return std::isfinite(v); };
+    opt_check(o.supersample >= 1 && o.supersample <= 16, "supersample", "must be in 1..16");
+    opt_check(fin(o.projector_gamma) && o.projector_gamma > 0 && o.projector_gamma <= 10,
+              "projector_gamma", "must be in (0, 10]");
+    opt_check(fin(o.ambient) && o.ambient >= 0 && o.ambient <= 100, "ambient",
+              "must be in [0, 100]");
+    opt_check(fin(o.gain) && o.gain > 0 && o.gain <= 1000, "gain", "must be in (0, 1000]");
+    opt_check(fin(o.exposure) && o.exposure > 0 && o.exposure <= 1000, "exposure",
+              "must be in (0, 1000]");
+    opt_check(fin(o.reference_distance_mm) && o.reference_distance_mm > 0, "reference_distance_mm",
+              "must be positive");
+    opt_check(fin(o.projector_defocus) && o.projector_defocus >= 0 && o.projector_defocus <= 100,
+              "projector_defocus", "sigma must be in [0, 100] projector pixels");
+    opt_check(fin(o.camera_defocus) && o.camera_defocus >= 0 && o.camera_defocus <= 100,
+              "camera_defocus", "sigma must be in [0, 100] camera pixels");
+    opt_check(fin(o.noise_sigma) && o.noise_sigma >= 0 && o.noise_sigma <= 1e4, "noise_sigma",
+              "must be in [0, 10000] DN");
+    opt_check(fin(o.electrons_per_dn) && o.electrons_per_dn >= 0, "electrons_per_dn",
+              "must not be negative");
+    opt_check(o.bits == 8 || o.bits == 16, "bits", "must be 8 or 16");
+    opt_check(o.subsurface_slices >= 1 && o.subsurface_slices <= 64, "subsurface_slices",
+              "must be in 1..64");
+    opt_check(fin(o.subsurface_max_depth) && o.subsurface_max_depth > 0 &&
+                  o.subsurface_max_depth <= 50,
+              "subsurface_max_depth", "must be in (0, 50] mean free paths");
+    opt_check(fin(o.subsurface_spread) && o.subsurface_spread >= 0 && o.subsurface_spread <= 100,
+              "subsurface_spread", "must be in [0, 100]");
+}
+
+Renderer::Renderer(Scene scene, const geometry::Calibration &calib, const RenderOptions &opt)
+    : scene_(std::move(scene)), calib_(calib), opt_(opt) {
+    geometry::validate_calibration(calib_, "renderer calibration");
+    validate_options(opt_);
+    validate_scene(scene_, "scene" + (scene_.name.empty() ? "" : " '" + scene_.name + "'"));
+    for (Object &o : scene_.objects)
+        if (auto *m = std::get_if<Mesh>(&o.shape))
+            if (m->nodes.empty())
+                m->build();
+    precompute();
+}
+
+void Renderer::precompute() {
+    const geometry::Intrinsics &C = calib_.camera, &P = calib_.projector;
+    const int W = C.width, H = C.height, n = opt_.supersample;
+    const double K = full_scale() * opt_.gain * opt_.exposure;
+    const double inv_n2 = 1.0 / (n * n);
+    const cv::Vec3d Cp = -(calib_.R.t() * calib_.T); // projector centre, camera frame
+    const double fp = 0.5 * (P.K(0, 0) + P.K(1, 1));
+
+    auto shade = [&](cv::Point2d px) {
+        Sample s;
+        cv::Point2d u = geometry::undistort_point(C, px);
+        if (!std::isfinite(u.x) || !std::isfinite(u.y))
+            return s;
+        const Ray ray{cv::Vec3d(0, 0, 0), cv::normalize(cv::Vec3d(u.x, u.y, 1.0))};
+        Hit h;
+        if (!intersect(scene_, ray, 1e-6, std::numeric_limits<double>::infinity(), h))
+            return s;
+        s.hit = true;
+        s.object = h.object;
+        s.X = h.point;
+        s.dir = ray.dir;
+        s.n = h.normal.dot(ray.dir) > 0 ? -h.normal : h.normal;
+        const Object &obj = scene_.objects[static_cast<size_t>(h.object)];
+        s.albedo = albedo_at(obj.material, h.uv);
+        const cv::Vec3d Xp = calib_.R * s.X + calib_.T;
+        if (!(Xp[2] > 0))
+            return s;
+        s.in_front = true;
+        s.p = geometry::project_point(P, {Xp[0], Xp[1], Xp[2]});
+        if (!inside_projector(P, s.p))
+            return s;
+        cv::Vec3d L = Cp - s.X;
+        const double dist = cv::norm(L);
+        L *= 1.0 / dist;
+        const double cosp = s.n.dot(L);
+        if (!(cosp > 0))
+            return s;
+        if (opt_.shadows && occluded(scene_, Ray{s.X, L}, 1e-4, dist))
+            return s;
+        s.lit = true;
+        double falloff = 1.0;
+        if (opt_.inverse_square)
+            falloff = (opt_.reference_distance_mm * opt_.reference_distance_mm) / (dist * dist);
+        s.irradiance = cosp * falloff;
+        return s;
+    };
+
+    // Ground truth at pixel centres.
+    truth_.depth.create(H, W, CV_32F);
+    truth_.points.create(H, W, CV_32FC3);
+    truth_.normal.create(H, W, CV_32FC3);
+    truth_.object_id.create(H, W, CV_32S);
+    truth_.projector.create(H, W, CV_32FC2);
+    truth_.lit.create(H, W, CV_8U);
+    truth_.uniform.create(H, W, CV_8U);
+    ambient_.create(H, W, CV_32F);
+
+    // Slices of the subsurface tail (in mean free paths): mean depth and energy share.
+    const int ns = opt_.subsurface_slices;
+    const double D = opt_.subsurface_max_depth;
+    std::vector<double> slice_depth(static_cast<size_t>(ns)), slice_weight(static_cast<size_t>(ns));
+    {
+        const double total = 1 - std::exp(-D);
+        for (int k = 0; k < ns; ++k) {
+            const double a = D * k / ns, b = D * (k + 1) / ns;
+            const double ea = std::exp(-a), eb = std::exp(-b);
+            slice_weight[static_cast<size_t>(k)] = (ea - eb) / total;
+            slice_depth[static_cast<size_t>(k)] = (a * ea - b * eb) / (ea - eb) + 1.0;
+        }
+    }
+
+    std::vector<std::vector<RawTap>> row_taps(static_cast<size_t>(H));
+    std::vector<std::vector<std::uint32_t>> row_counts(static_cast<size_t>(H));
+
+    cv::parallel_for_(cv::Range(0, H), [&](const cv::Range &range) {
+        for (int y = range.start; y < range.end; ++y) {
+            auto &taps = row_taps[static_cast<size_t>(y)];
+            auto &counts = row_counts[static_cast<size_t>(y)];
+            counts.assign(static_cast<size_t>(W), 0);
+            float *depth = truth_.depth.ptr<float>(y);
+            auto *pts = truth_.points.ptr<cv::Vec3f>(y);
+            auto *nrm = truth_.normal.ptr<cv::Vec3f>(y);
+            int *ids = truth_.object_id.ptr<int>(y);
+            auto *proj = truth_.projector.ptr<cv::Vec2f>(y);
+            uchar *lit = truth_.lit.ptr<uchar>(y);
+            uchar *uni = truth_.uniform.ptr<uchar>(y);
+            float *amb = ambient_.ptr<float>(y);
+            for (int x = 0; x < W; ++x) {
+                const size_t before = taps.size();
+                const Sample c = shade({double(x), double(y)});
+                if (c.hit) {
+                    depth[x] = float(c.X[2]);
+                    pts[x] = cv::Vec3f(float(c.X[0]), float(c.X[1]), float(c.X[2]));
+                    nrm[x] = cv::Vec3f(float(c.n[0]), float(c.n[1]), float(c.n[2]));
+                    ids[x] = scene_.objects[static_cast<size_t>(c.object)].id;
+                } else {
+                    depth[x] = kNaNf;
+                    pts[x] = nrm[x] = cv::Vec3f(kNaNf, kNaNf, kNaNf);
+                    ids[x] = -1;
+                }
+                proj[x] =
+                    c.in_front ? cv::Vec2f(float(c.p.x), float(c.p.y)) : cv::Vec2f(kNaNf, kNaNf);
+                lit[x] = c.lit ? 255 : 0;
+
+                bool uniform = c.hit && c.lit;
+                double ambient = 0, tail = 0;
+                const Sample *tail_at = nullptr;
+                Sample first_translucent;
+                for (int j = 0; j < n; ++j) {
+                    for (int i = 0; i < n; ++i) {
+                        const cv::Point2d sp(x - 0.5 + (i + 0.5) / n, y - 0.5 + (j + 0.5) / n);
+                        const Sample s = shade(sp);
+                        if (!s.hit) {
+                            uniform = false;
+                            continue;
+                        }
+                        if (s.object != c.object || !s.lit)
+                            uniform = false;
+                        ambient += K * s.albedo * opt_.ambient * inv_n2;
+                        if (!s.lit)
+                            continue;
+                        const Material &m = scene_.objects[static_cast<size_t>(s.object)].material;
+                        double w = K * s.albedo * s.irradiance * inv_n2;
+                        if (m.kind == MaterialKind::Translucent) {
+                            tail += w * (1 - m.direct_fraction);
+                            w *= m.direct_fraction;
+                            if (!tail_at) {
+                                first_translucent = s;
+                                tail_at = &first_translucent;
+                            }
+                        }
+                        if (w > 0)
+                            taps.push_back({float(s.p.x), float(s.p.y), float(w), 0.f});
+                    }
+                }
+                // The subsurface tail, integrated along the camera ray below the surface at the
+                // pixel centre (or the first translucent subsample at an edge).
+                if (tail > 0) {
+                    const Sample *g =
+                        (c.hit && c.lit &&
+                         scene_.objects[static_cast<size_t>(c.object)].material.kind ==
+                             MaterialKind::Translucent)
+                            ? &c
+                            : tail_at;
+                    if (g) {
+                        const Material &m = scene_.objects[static_cast<size_t>(g->object)].material;
+                        for (int k = 0; k < ns; ++k) {
+                            const double d =
+                                slice_depth[static_cast<size_t>(k)] * m.mean_free_path_mm;
+                            const cv::Vec3d Xk = g->X + d * g->dir;
+                            const cv::Vec3d Xp = calib_.R * Xk + calib_.T;
+                            if (!(Xp[2] > 0))
+                                continue;
+                            const cv::Point2d pk =
+                                geometry::project_point(P, {Xp[0], Xp[1], Xp[2]});
+                            if (!inside_projector(P, pk))
+                                continue;
+                            const double sigma = opt_.subsurface_spread * d * fp / Xp[2];
+                            taps.push_back({float(pk.x), float(pk.y),
+                                            float(tail * slice_weight[static_cast<size_t>(k)]),
+                                            float(sigma)});
+                        }
+                    }
+                }
+                uni[x] = uniform ? 255 : 0;
+                amb[x] = float(ambient);
+                counts[static_cast<size_t>(x)] = static_cast<std::uint32_t>(taps.size() - before);
+            }
+        }
+    });
+
+    // Blur levels: 0 = projector defocus only; then a geometric ladder of tail sigmas.
+    double max_sigma = 0;
+    for (const auto &row : row_taps)
+        for (const RawTap &t : row)
+            max_sigma = std::max(max_sigma, double(t.sigma));
+    max_sigma = std::min(max_sigma, 200.0);
+    std::vector<double> ladder{0.0};
+    for (double s = 0.5; ladder.back() < max_sigma; s *= 1.5)
+        ladder.push_back(s);
+    blur_sigmas_.clear();
+    for (double s : ladder)
+        blur_sigmas_.push_back(std::sqrt(opt_.projector_defocus * opt_.projector_defocus + s * s));
+
+    // Flatten, splitting tail taps between the two nearest ladder levels.
+    size_t total = 0;
+    for (const auto &row : row_taps)
+        total += row.size();
+    taps_.clear();
+    taps_.reserve(total + total / 8);
+    offsets_.assign(static_cast<size_t>(W) * H + 1, 0);
+    size_t pix = 0;
+    for (int y = 0; y < H; ++y) {
+        const auto &row = row_taps[static_cast<size_t>(y)];
+        size_t at = 0;
+        for (int x = 0; x < W; ++x, ++pix) {
+            const std::uint32_t cnt = row_counts[static_cast<size_t>(y)][static_cast<size_t>(x)];
+            for (std::uint32_t k = 0; k < cnt; ++k, ++at) {
+                const RawTap &t = row[at];
+                if (t.sigma <= 0) {
+                    taps_.push_back({t.px, t.py, t.weight, 0});
+                    continue;
+                }
+                const double s = std::min(double(t.sigma), ladder.back());
+                size_t hi = 1;
+                while (hi + 1 < ladder.size() && ladder[hi] < s)
+                    ++hi;
+                const double f =
+                    std::clamp((s - ladder[hi - 1]) / (ladder[hi] - ladder[hi - 1]), 0.0, 1.0);
+                if (f < 1)
+                    taps_.push_back({t.px, t.py, float(t.weight * (1 - f)), int(hi - 1)});
+                if (f > 0)
+                    taps_.push_back({t.px, t.py, float(t.weight * f), int(hi)});
+            }
+            offsets_[pix + 1] = static_cast<std::uint32_t>(taps_.size());
+        }
+        row_taps[static_cast<size_t>(y)].clear();
+        row_taps[static_cast<size_t>(y)].shrink_to_fit();
+    }
+    level_used_.assign(blur_sigmas_.size(), false);
+    for (const Tap &t : taps_)
+        level_used_[static_cast<size_t>(t.level)] = true;
+    pad_ = 1 + static_cast<int>(std::ceil(3 * blur_sigmas_.back()));
+}
+
+cv::Mat Renderer::emitted(const cv::Mat &pattern, int level) const {
+    const geometry::Intrinsics &P = calib_.projector;
+    if (pattern.empty() || pattern.channels() != 1 ||
+        (pattern.depth() != CV_8U && pattern.depth() != CV_16U && pattern.depth() != CV_32F))
+        throw Error("render: pattern must be one channel, 8-bit, 16-bit or 32-bit float");
+    if (pattern.cols != P.width || pattern.rows != P.height)
+        throw Error("render: pattern is " + std::to_string(pattern.cols) + "x" +
+                    std::to_string(pattern.rows) + ", the projector is " + std::to_string(P.width) +
+                    "x" + std::to_string(P.height));
+    const double g = opt_.projector_gamma;
+    cv::Mat lin(P.height, P.width, CV_32F);
+    if (pattern.depth() == CV_8U) {
+        float lut[256];
+        for (int v = 0; v < 256; ++v)
+            lut[v] = float(std::pow(v / 255.0, g));
+        for (int y = 0; y < P.height; ++y) {
+            const uchar *s = pattern.ptr<uchar>(y);
+            float *d = lin.ptr<float>(y);
+            for (int x = 0; x < P.width; ++x)
+                d[x] = lut[s[x]];
+        }
+    } else if (pattern.depth() == CV_16U) {
+        std::vector<float> lut(65536);
+        for (int v = 0; v < 65536; ++v)
+            lut[static_cast<size_t>(v)] = float(std::pow(v / 65535.0, g));
+        for (int y = 0; y < P.height; ++y) {
+            const ushort *s = pattern.ptr<ushort>(y);
+            float *d = lin.ptr<float>(y);
+            for (int x = 0; x < P.width; ++x)
+                d[x] = lut[s[x]];
+        }
+    } else {
+        for (int y = 0; y < P.height; ++y) {
+            const float *s = pattern.ptr<float>(y);
+            float *d = lin.ptr<float>(y);
+            for (int x = 0; x < P.width; ++x) {
+                const float v = std::isfinite(s[x]) ? std::clamp(s[x], 0.f, 1.f) : 0.f;
+                d[x] = g == 1.0 ? v : float(std::pow(double(v), g));
+            }
+        }
+    }
+    cv::Mat padded;
+    cv::copyMakeBorder(lin, padded, pad_, pad_, pad_, pad_, cv::BORDER_CONSTANT, cv::Scalar(0));
+    const double sigma = blur_sigmas_[static_cast<size_t>(level)];
+    if (sigma > 0)
+        cv::GaussianBlur(padded, padded, cv::Size(0, 0), sigma, sigma, cv::BORDER_CONSTANT);
+    return padded;
+}
+
+cv::Mat Renderer::render_linear(const cv::Mat &pattern) const {
+    const int W = calib_.camera.width, H = calib_.camera.height;
+    // Level 0 also validates the pattern.
+    std::vector<cv::Mat> levels(blur_sigmas_.size());
+    levels[0] = emitted(pattern, 0);
+    for (size_t l = 1; l < levels.size(); ++l)
+        if (level_used_[l])
+            levels[l] = emitted(pattern, int(l));
+    std::vector<const float *> base(levels.size(), nullptr);
+    for (size_t l = 0; l < levels.size(); ++l)
+        if (!levels[l].empty())
+            base[l] = levels[l].ptr<float>(0);
+    const size_t stride = static_cast<size_t>(levels[0].step1());
+    const float off = float(pad_);
+    cv::Mat out(H, W, CV_32F);
+    cv::parallel_for_(cv::Range(0, H), [&](const cv::Range &r) {
+        for (int y = r.start; y < r.end; ++y) {
+            float *o = out.ptr<float>(y);
+            const float *amb = ambient_.ptr<float>(y);
+            for (int x = 0; x < W; ++x) {
+                const size_t pix = static_cast<size_t>(y) * W + x;
+                float acc = amb[x];
+                for (std::uint32_t k = offsets_[pix]; k < offsets_[pix + 1]; ++k) {
+                    const Tap &t = taps_[k];
+                    const float fx = t.px + off, fy = t.py + off;
+                    const int x0 = int(fx), y0 = int(fy); // fx, fy >= pad - 0.5 > 0
+                    const float ax = fx - float(x0), ay = fy - float(y0);
+                    const float *p =
+                        base[static_cast<size_t>(t.level)] + static_cast<size_t>(y0) * stride + x0;
+                    const float top = p[0] + ax * (p[1] - p[0]);
+                    const float bot = p[stride] + ax * (p[stride + 1] - p[stride]);
+                    acc += t.weight * (top + ay * (bot - top));
+                }
+                o[x] = acc;
+            }
+        }
+    });
+    return out;
+}
+
+cv::Mat Renderer::render(const cv::Mat &pattern, int frame_index) const {
+    cv::Mat lin = render_linear(pattern);
+    if (opt_.camera_defocus > 0)
+        cv::GaussianBlur(lin, lin, cv::Size(0, 0), opt_.camera_defocus, opt_.camera_defocus,
+                         cv::BORDER_REPLICATE);
+    const int W = lin.cols, H = lin.rows;
+    const double fs = full_scale();
+    cv::Mat out(H, W, opt_.bits == 16 ? CV_16U : CV_8U);
+    const std::uint64_t frame_key =
+        splitmix64(opt_.seed) ^
+        splitmix64(0x5bd1e995ULL + std::uint64_t(std::int64_t(frame_index)));
+    cv::parallel_for_(cv::Range(0, H), [&](const cv::Range &r) {
+        for (int y = r.start; y < r.end; ++y) {
+            cv::RNG rng(splitmix64(frame_key + std::uint64_t(y) * 0x9e3779b97f4a7c15ULL) | 1);
+            const float *l = lin.ptr<float>(y);
+            for (int x = 0; x < W; ++x) {
+                double v = l[x];
+                double var = opt_.noise_sigma * opt_.noise_sigma;
+                if (opt_.electrons_per_dn > 0)
+                    var += std::max(v, 0.0) / opt_.electrons_per_dn;
+                if (var > 0)
+                    v += rng.gaussian(std::sqrt(var));
+                v = std::clamp(std::round(v), 0.0, fs);
+                if (opt_.bits == 16)
+                    out.ptr<ushort>(y)[x] = static_cast<ushort>(v);
+                else
+                    out.ptr<uchar>(y)[x] = static_cast<uchar>(v);
+            }
+        }
+    });
+    return out;
+}
+
+cv::Mat Renderer::render_uniform(double v, int frame_index) const {
+    if (!std::isfinite(v) || v < 0 || v > 1)
+        throw Error("render_uniform: value must be in [0, 1]");
+    cv::Mat p(calib_.projector.height, calib_.projector.width, CV_32F, cv::Scalar(v));
+    return render(p, frame_index);
+}
+
+} // namespace fringe::render
