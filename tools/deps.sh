@@ -17,7 +17,7 @@ PKGS=(
   libv4l-dev
   clang libclang-rt-14-dev llvm
   clang-format
-  python3
+  python3 xxd
 )
 
 missing=()

@@ -18,8 +18,8 @@ for prog in "$@"; do
   rc=$?
   cat "$log"
   secs=$(( $(date +%s) - start ))
-  p=$(grep -aE '^\[  PASSED  \] [0-9]+ test' "$log" | awk '{s+=$4} END {print s+0}')
-  f=$(grep -aE '^\[  FAILED  \] [0-9]+ test' "$log" | awk '{s+=$4} END {print s+0}')
+  p=$(grep -oaE '\[  PASSED  \] [0-9]+ test' "$log" | awk '{s+=$4} END {print s+0}')
+  f=$(grep -oaE '\[  FAILED  \] [0-9]+ test' "$log" | awk '{s+=$4} END {print s+0}')
   if [ "$p" -eq 0 ] && [ "$f" -eq 0 ]; then
     if [ $rc -eq 0 ]; then p=1; else f=1; fi
   elif [ $rc -ne 0 ] && [ "$f" -eq 0 ]; then
