@@ -1,0 +1,143 @@
+/*
+ * Link: received bytes -> frame decoder -> command handler; outgoing frames -> transmit ring ->
+ * hal_transport_write(). Receive errors are answered with an unsolicited ERROR naming the
+ * problem; the decoder resynchronises on the next delimiter.
+ */
+#include <string.h>
+
+#include "core/core_priv.h"
+
+void core_link_init(void) {
+    proto_decoder_init(&g_core.dec, g_core.dec_buf, sizeof g_core.dec_buf);
+    g_core.tx_head = g_core.tx_tail = 0;
+    g_core.tx_blocked = false;
+}
+
+uint32_t core_link_free(void) {
+    return CORE_TX_SIZE - (g_core.tx_head - g_core.tx_tail);
+}
+
+bool core_link_send(uint8_t type, uint16_t seq, uint8_t flags, const uint8_t *payload, size_t len) {
+    static uint8_t frame[PROTO_MAX_ENCODED_FRAME];
+    proto_header_t h = {.version = PROTO_VERSION,
+                        .type = type,
+                        .seq = seq,
+                        .flags = flags,
+                        .length = (uint16_t)len};
+    size_t n = 0;
+    if (proto_frame_encode(&h, payload, len, frame, sizeof frame, &n) != PROTO_OK) {
+        core_internal_fault((uint16_t)__LINE__);
+        return false;
+    }
+    if (n > core_link_free()) {
+        g_core.tx_dropped++;
+        return false;
+    }
+    for (size_t i = 0; i < n; i++)
+        g_core.tx[(g_core.tx_head + (uint32_t)i) & (CORE_TX_SIZE - 1u)] = frame[i];
+    g_core.tx_head += (uint32_t)n;
+    return true;
+}
+
+void core_link_flush(void) {
+    while (!g_core.tx_blocked && g_core.tx_head != g_core.tx_tail) {
+        uint32_t off = g_core.tx_tail & (CORE_TX_SIZE - 1u);
+        uint32_t avail = g_core.tx_head - g_core.tx_tail;
+        uint32_t chunk = CORE_TX_SIZE - off;
+        if (chunk > avail)
+            chunk = avail;
+        size_t done = hal_transport_write(&g_core.tx[off], chunk);
+        if (done > chunk)
+            done = chunk;
+        g_core.tx_tail += (uint32_t)done;
+        if (done < chunk)
+            g_core.tx_blocked = true; /* core_isr_tx_ready() clears it */
+    }
+}
+
+void core_send_result(uint8_t type, uint16_t seq, proto_status_t st, uint16_t detail) {
+    uint8_t buf[PROTO_RESULT_SIZE];
+    size_t n = 0;
+    proto_result_t r = {.status = (uint16_t)st, .detail = detail};
+    if (proto_result_encode(&r, buf, sizeof buf, &n) == PROTO_OK)
+        core_link_send(type, seq, PROTO_FLAG_RESPONSE, buf, n);
+}
+
+void core_send_error(proto_status_t st, uint16_t detail, uint16_t ref_seq, uint8_t ref_type,
+                     uint8_t flags) {
+    uint8_t buf[PROTO_ERROR_SIZE];
+    size_t n = 0;
+    proto_error_t e = {
+        .status = (uint16_t)st, .detail = detail, .ref_seq = ref_seq, .ref_type = ref_type};
+    if (proto_error_encode(&e, buf, sizeof buf, &n) != PROTO_OK)
+        return;
+    uint16_t seq = (flags & PROTO_FLAG_RESPONSE) ? ref_seq : g_core.unsolicited_seq++;
+    core_link_send(PROTO_MSG_ERROR, seq, flags, buf, n);
+}
+
+/* Appends the decimal form of `v` to `out` at `*pos` (capacity `cap`). */
+static void append_u32(char *out, size_t cap, size_t *pos, uint32_t v) {
+    char digits[10];
+    size_t nd = 0;
+    do {
+        digits[nd++] = (char)('0' + (char)(v % 10u));
+        v /= 10u;
+    } while (v && nd < sizeof digits);
+    while (nd && *pos < cap)
+        out[(*pos)++] = digits[--nd];
+}
+
+void core_send_log(uint8_t level, proto_status_t code, const char *text, uint32_t number) {
+    char msg[PROTO_LOG_MAX_TEXT];
+    size_t pos = 0;
+    while (text[pos] && pos < 160u) {
+        msg[pos] = text[pos];
+        pos++;
+    }
+    if (number) {
+        if (pos < sizeof msg)
+            msg[pos++] = ' ';
+        append_u32(msg, sizeof msg, &pos, number);
+    }
+    uint8_t buf[PROTO_LOG_HEADER_SIZE + PROTO_LOG_MAX_TEXT];
+    size_t n = 0;
+    proto_log_t m = {.level = level,
+                     .code = (uint16_t)code,
+                     .timestamp = hal_clock_now(),
+                     .text = msg,
+                     .text_len = (uint16_t)pos};
+    if (proto_log_encode(&m, buf, sizeof buf, &n) == PROTO_OK)
+        core_link_send(PROTO_MSG_LOG, g_core.unsolicited_seq++, PROTO_FLAG_UNSOLICITED, buf, n);
+}
+
+void core_link_poll_rx(void) {
+    uint8_t chunk[64];
+    size_t n;
+    /* Bounded per call so that one flood of bytes cannot starve the sequencer. */
+    unsigned rounds = 16;
+    while (rounds-- && (n = core_rxq_pop(&g_core.rxq, chunk, sizeof chunk)) > 0) {
+        g_core.last_rx = hal_clock_now();
+        g_core.link_seen = true;
+        for (size_t i = 0; i < n; i++) {
+            proto_rx_t rx = proto_decoder_push(&g_core.dec, chunk[i]);
+            if (rx == PROTO_RX_NONE)
+                continue;
+            if (rx == PROTO_RX_FRAME) {
+                core_cmd_handle(proto_decoder_header(&g_core.dec),
+                                proto_decoder_payload(&g_core.dec));
+            } else if (rx == PROTO_RX_VERSION) {
+                const proto_header_t *h = proto_decoder_header(&g_core.dec);
+                core_send_error(PROTO_ERR_VERSION, h->version, h->seq, h->type,
+                                PROTO_FLAG_UNSOLICITED);
+            } else {
+                core_send_error(proto_rx_status(rx), 0, 0xFFFFu, 0, PROTO_FLAG_UNSOLICITED);
+            }
+        }
+    }
+    unsigned dropped = atomic_load_explicit(&g_core.rxq.dropped, memory_order_relaxed);
+    if (dropped) {
+        atomic_fetch_sub_explicit(&g_core.rxq.dropped, dropped, memory_order_relaxed);
+        core_send_log(PROTO_LOG_ERROR, PROTO_ERR_OVERRUN, "receive queue overflow, bytes lost",
+                      dropped);
+    }
+}
