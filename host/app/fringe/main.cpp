@@ -16,8 +16,9 @@ static void usage(FILE *out) {
     auto cmds = fringe::cli::registry();
     std::sort(cmds.begin(), cmds.end(),
               [](const auto &a, const auto &b) { return a.name < b.name; });
-    std::fprintf(out, "usage: fringe <command> [options]   (fringe <command> --help for details)\n\n"
-                      "commands:\n");
+    std::fprintf(out,
+                 "usage: fringe <command> [options]   (fringe <command> --help for details)\n\n"
+                 "commands:\n");
     for (const auto &c : cmds)
         std::fprintf(out, "  %-12s %s\n", c.name.c_str(), c.summary.c_str());
 }
