@@ -37,8 +37,16 @@ proto_status_t core_seq_validate(uint16_t *detail) {
     for (uint16_t i = 0; i < g_core.step_count; i++)
         if (g_core.steps[i].flags & PROTO_STEP_WAIT_VSYNC)
             any_vsync = true;
-    if (any_vsync && core_us_to_ticks(g_core.slave_delay_us) < g_core.lead)
-        return PROTO_ERR_TIMEOUT;
+    if (any_vsync && core_us_to_ticks(g_core.slave_delay_us) < g_core.lead) {
+        *detail = 8; /* slave_delay_us in SEQ_BEGIN */
+        return PROTO_ERR_FIELD;
+    }
+    /* Master mode programs the next step's pulses `lead` ticks ahead, while the dead time runs:
+     * the dead time must cover that notice (detail: the dead_time_us field offset). */
+    if (g_core.mode == PROTO_MODE_MASTER && core_us_to_ticks(c->dead_time_us) < g_core.lead) {
+        *detail = 16;
+        return PROTO_ERR_CONFIG;
+    }
     for (uint16_t i = 0; i < g_core.step_count; i++) {
         const proto_step_t *s = &g_core.steps[i];
         *detail = i;
