@@ -50,12 +50,19 @@ DEMO_TARGETS     :=
 # Test binaries run by tools/run-tests.sh (in this order), and those run under sanitizers.
 TEST_BINS        :=
 
+# Cross builds of the host for the Pi-class box: `make ARCH=arm64 ...` (see tools/arm64.mk).
+ifeq ($(ARCH),arm64)
+include tools/arm64.mk
+endif
+
 -include common/common.mk
 -include firmware/firmware.mk
 -include firmware/port/stm32f4/stm32f4.mk
 -include firmware/port/qemu/qemu.mk
 -include host/host.mk
 -include tests/tests.mk
+
+-include tools/arm64-targets.mk
 
 .PHONY: all test demo bench firmware fuzz clean deps format format-check run-tests
 all: $(ALL_TARGETS) $(FIRMWARE_TARGETS)

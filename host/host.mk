@@ -78,6 +78,12 @@ ALL_TARGETS   += $(HOST_PROGRAMS)
 TEST_DEPS     += $(HOST_TEST_BINS)
 TEST_BINS     += $(HOST_TEST_BINS)
 
+# Everything of the host alone (programs and test binaries): what a cross build makes.
+.PHONY: host host-tests
+host: $(HOST_PROGRAMS) $(HOST_TEST_BINS)
+host-tests: $(HOST_TEST_BINS)
+	@tools/run-tests.sh $(BUILD)/test-results $(HOST_TEST_BINS)
+
 .PHONY: bench-host
 bench-host: $(HOST_BENCH_BINS)
 	@for b in $(HOST_BENCH_BINS); do echo "=== $$b"; $$b || exit 1; done
