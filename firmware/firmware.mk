@@ -84,9 +84,11 @@ $(FW_VCD_CHECK): tests/firmware/fw_vcd_check.c
 	@mkdir -p $(@D)
 	$(CC) -std=gnu11 -Wall -Wextra -Werror -g -O1 -o $@ $<
 
-TEST_DEPS += $(FW_TEST_BINS) $(FW_TEST_SAN) $(FW_CONFORMANCE) $(FW_VCD_CHECK) $(FW_SIM_BIN)
-TEST_BINS += $(FW_TEST_BINS) $(FW_TEST_SAN) tests/firmware/run_sim_conformance.sh \
-             tests/firmware/run_sim_timing.sh
+FW_TEST_SCRIPTS := $(wildcard tests/firmware/run_sim_*.sh)
+TEST_DEPS += $(FW_TEST_BINS) $(FW_TEST_SAN) $(FW_SIM_BIN) \
+             $(if $(wildcard tests/firmware/fw_conformance.c),$(FW_CONFORMANCE)) \
+             $(if $(wildcard tests/firmware/fw_vcd_check.c),$(FW_VCD_CHECK))
+TEST_BINS += $(FW_TEST_BINS) $(FW_TEST_SAN) $(FW_TEST_SCRIPTS)
 
 # ---- bench ----
 FW_BENCH_BIN := $(BUILD)/bench/bench_fw_throughput
@@ -99,6 +101,8 @@ $(FW_BENCH_BIN): tests/bench/bench_fw_throughput.c $(FW_CLIENT_SRCS) tests/firmw
 bench-fw: $(FW_BENCH_BIN) $(FW_SIM_BIN)
 	@echo "=== $(FW_BENCH_BIN)"
 	@$(FW_BENCH_BIN) --sim $(FW_SIM_BIN)
+ifneq ($(wildcard tests/bench/bench_fw_throughput.c),)
 BENCH_TARGETS += bench-fw
+endif
 
 -include $(FW_CORE_OBJS:.o=.d) $(FW_CORE_SAN_OBJS:.o=.d) $(FW_CORE_ARM_OBJS:.o=.d) $(FW_SIM_OBJS:.o=.d)
