@@ -1,0 +1,64 @@
+// `fringe decode`: captured frames + pattern set + calibration -> point cloud, pictures, report.
+#include "command.hpp"
+
+#include "core/error.hpp"
+#include "decode/pipeline.hpp"
+
+#include <cstdio>
+#include <string>
+
+namespace {
+
+using fringe::Error;
+
+const char *kUsage =
+    "usage: fringe decode --patterns DIR --frames DIR --calib FILE --out DIR\n"
+    "                     [--device auto|opencl|cpu-ref]\n"
+    "writes OUT/cloud.ply, depth.png (+ depth16.png in 0.1 mm, depth.tiff in mm), phase.png,\n"
+    "quality.png, reasons.png and report.json\n";
+
+int run(int argc, char **argv) {
+    fringe::decode::DecodeJob job;
+    for (int i = 1; i < argc; ++i) {
+        const std::string a = argv[i];
+        auto value = [&]() -> std::string {
+            if (i + 1 >= argc)
+                throw Error(a + ": missing value");
+            return argv[++i];
+        };
+        if (a == "--help" || a == "-h") {
+            std::fputs(kUsage, stdout);
+            return 0;
+        } else if (a == "--patterns") {
+            job.patterns_dir = value();
+        } else if (a == "--frames") {
+            job.frames_dir = value();
+        } else if (a == "--calib") {
+            job.calib_path = value();
+        } else if (a == "--out") {
+            job.out_dir = value();
+        } else if (a == "--device") {
+            const std::string d = value();
+            if (d == "auto")
+                job.device = fringe::decode::Device::Auto;
+            else if (d == "opencl")
+                job.device = fringe::decode::Device::OpenCL;
+            else if (d == "cpu-ref")
+                job.device = fringe::decode::Device::CpuRef;
+            else
+                throw Error("--device: expected auto, opencl or cpu-ref, got '" + d + "'");
+        } else {
+            throw Error("unknown option '" + a + "' (see fringe decode --help)");
+        }
+    }
+    if (job.patterns_dir.empty() || job.frames_dir.empty() || job.calib_path.empty() ||
+        job.out_dir.empty())
+        throw Error("--patterns, --frames, --calib and --out are required (see fringe decode "
+                    "--help)");
+    const std::string report = fringe::decode::run_decode_job(job);
+    std::fputs(report.c_str(), stdout);
+    return 0;
+}
+
+fringe::cli::Registration reg("decode", "decode captured frames into a point cloud", run);
+} // namespace

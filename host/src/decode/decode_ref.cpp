@@ -1,0 +1,410 @@
+// C++ reference decoders: temporal phase shifting with hierarchical, heterodyne and
+// Gray-code-assisted unwrapping, and the Gray code. Per-pixel arithmetic is in float, in the order
+// the OpenCL kernels use, so the two agree to rounding.
+#include "decode/decoder.hpp"
+
+#include "core/error.hpp"
+#include "decode/phase.hpp"
+
+#include <cmath>
+#include <limits>
+
+namespace fringe::decode {
+
+using patterns::Axis;
+using patterns::PatternSet;
+using patterns::PhaseLevel;
+
+namespace {
+constexpr float kTwoPi = 6.28318530717958647692f;
+const float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+// Row pointers of every frame for one image row.
+struct RowSet {
+    std::vector<const unsigned char *> p8;
+    std::vector<const unsigned short *> p16;
+    bool is16 = false;
+    void load(const io::FrameStack &st, int y) {
+        is16 = st.bits == 16;
+        const size_t n = st.frames.size();
+        p8.resize(n);
+        p16.resize(n);
+        for (size_t i = 0; i < n; ++i) {
+            if (is16)
+                p16[i] = st.frames[i].ptr<unsigned short>(y);
+            else
+                p8[i] = st.frames[i].ptr<unsigned char>(y);
+        }
+    }
+    float at(int frame, int x) const {
+        const size_t i = static_cast<size_t>(frame);
+        return is16 ? static_cast<float>(p16[i][x]) : static_cast<float>(p8[i][x]);
+    }
+};
+
+struct LevelEval {
+    float phase, mod, bg;
+    bool sat;
+};
+
+struct LevelCoeffs {
+    const PhaseLevel *level;
+    bool linear;
+    LinearEstimator est;
+};
+
+LevelCoeffs coeffs_for(const PhaseLevel &l) {
+    LevelCoeffs c{&l, algorithm_is_linear(l.algorithm), {}};
+    if (c.linear)
+        c.est = linear_estimator(l.algorithm, l.steps);
+    return c;
+}
+
+LevelEval eval_level(const LevelCoeffs &c, const RowSet &rs, int x, float full) {
+    LevelEval e{0, 0, 0, false};
+    const int n = c.level->steps, f0 = c.level->first_frame;
+    if (c.linear) {
+        float s = 0, co = 0, a = 0;
+        for (int k = 0; k < n; ++k) {
+            const float v = rs.at(f0 + k, x);
+            e.sat |= v >= full;
+            s += c.est.s[static_cast<size_t>(k)] * v;
+            co += c.est.c[static_cast<size_t>(k)] * v;
+            a += c.est.a[static_cast<size_t>(k)] * v;
+        }
+        float ph = std::atan2(s, co);
+        if (ph < 0)
+            ph += kTwoPi;
+        if (ph >= kTwoPi)
+            ph = 0;
+        e.phase = ph;
+        e.mod = std::sqrt(s * s + co * co);
+        e.bg = a;
+    } else {
+        double v[64];
+        for (int k = 0; k < n; ++k) {
+            v[k] = rs.at(f0 + k, x);
+            e.sat |= v[k] >= full;
+        }
+        const PhaseSample ps = estimate_phase(c.level->algorithm, v, n);
+        e.phase = static_cast<float>(ps.phase);
+        e.mod = static_cast<float>(ps.modulation);
+        e.bg = static_cast<float>(ps.background);
+    }
+    return e;
+}
+
+std::vector<LevelCoeffs> axis_levels(const PatternSet &set, Axis axis) {
+    std::vector<LevelCoeffs> out;
+    for (const auto &l : set.levels)
+        if (l.axis == axis)
+            out.push_back(coeffs_for(l));
+    return out;
+}
+
+int extent_of(const PatternSet &s, Axis a) {
+    return a == Axis::X ? s.width : s.height;
+}
+
+void alloc(cv::Size sz, cv::Mat &coord, cv::Mat &mod, cv::Mat &phase, cv::Mat &mean,
+           cv::Mat &reason) {
+    coord.create(sz, CV_32F);
+    mod.create(sz, CV_32F);
+    phase.create(sz, CV_32F);
+    mean.create(sz, CV_32F);
+    reason.create(sz, CV_8U);
+}
+
+// Signal checks shared by the phase methods, on the finest level.
+std::uint8_t signal_reason(bool sat, float a, float b, float full, const DecodeParams &p) {
+    if (sat)
+        return kSaturated;
+    if (a + b < static_cast<float>(p.shadow_level) * full)
+        return kShadow;
+    if (b < static_cast<float>(p.min_modulation) * full)
+        return kLowModulation;
+    return kValid;
+}
+} // namespace
+
+const char *reason_name(std::uint8_t r) {
+    static const char *names[] = {"valid",
+                                  "shadow",
+                                  "low_modulation",
+                                  "saturated",
+                                  "unwrap_inconsistent",
+                                  "code_ambiguous",
+                                  "outside_projector",
+                                  "no_anchor",
+                                  "triangulation",
+                                  "depth_outlier"};
+    return r < kReasonCount ? names[r] : "unknown";
+}
+
+void wrapped_phase_reference(const PhaseLevel &level, const io::FrameStack &frames, cv::Mat &phase,
+                             cv::Mat &modulation, cv::Mat &background, cv::Mat &saturated) {
+    const cv::Size sz = frames.size();
+    phase.create(sz, CV_32F);
+    modulation.create(sz, CV_32F);
+    background.create(sz, CV_32F);
+    saturated.create(sz, CV_8U);
+    const LevelCoeffs c = coeffs_for(level);
+    const float full = static_cast<float>(frames.full_scale());
+    RowSet rs;
+    for (int y = 0; y < sz.height; ++y) {
+        rs.load(frames, y);
+        for (int x = 0; x < sz.width; ++x) {
+            const LevelEval e = eval_level(c, rs, x, full);
+            phase.at<float>(y, x) = e.phase;
+            modulation.at<float>(y, x) = e.mod;
+            background.at<float>(y, x) = e.bg;
+            saturated.at<unsigned char>(y, x) = e.sat ? 1 : 0;
+        }
+    }
+}
+
+void psp_reference(const PatternSet &set, Axis axis, const io::FrameStack &frames,
+                   const DecodeParams &p, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
+                   cv::Mat &mean, cv::Mat &reason) {
+    const auto lv = axis_levels(set, axis);
+    if (lv.empty())
+        throw Error("psp: no levels for axis " + std::string(patterns::axis_name(axis)));
+    const cv::Size sz = frames.size();
+    alloc(sz, coord, modulation, phase, mean, reason);
+    const float full = static_cast<float>(frames.full_scale());
+    const float extent = static_cast<float>(extent_of(set, axis));
+    const float p0 = static_cast<float>(lv[0].level->period);
+    const float top_wrap = extent + 0.5f * (p0 - extent); // coarse coordinates above wrap down
+    const float tol = static_cast<float>(p.unwrap_tolerance);
+    const float ratio = static_cast<float>(p.min_modulation_ratio);
+    RowSet rs;
+    for (int y = 0; y < sz.height; ++y) {
+        rs.load(frames, y);
+        for (int x = 0; x < sz.width; ++x) {
+            bool sat = false, inconsistent = false;
+            float coarse = 0, prev_mod = 0;
+            LevelEval e{};
+            for (size_t i = 0; i < lv.size(); ++i) {
+                e = eval_level(lv[i], rs, x, full);
+                sat |= e.sat;
+                const float per = static_cast<float>(lv[i].level->period);
+                const float frac = e.phase / kTwoPi;
+                if (i == 0) {
+                    coarse = frac * per;
+                    if (coarse >= top_wrap)
+                        coarse -= per;
+                } else {
+                    const float t = coarse / per - frac;
+                    const float k = std::nearbyint(t);
+                    if (std::fabs(t - k) > tol || e.mod < ratio * prev_mod)
+                        inconsistent = true;
+                    coarse = (k + frac) * per;
+                }
+                prev_mod = e.mod;
+            }
+            std::uint8_t r = signal_reason(sat, e.bg, e.mod, full, p);
+            if (r == kValid && inconsistent)
+                r = kUnwrapInconsistent;
+            if (r == kValid && (coarse < -0.5f || coarse > extent - 0.5f))
+                r = kOutsideProjector;
+            coord.at<float>(y, x) = r == kValid ? coarse : kNaN;
+            modulation.at<float>(y, x) = e.mod;
+            phase.at<float>(y, x) = e.phase;
+            mean.at<float>(y, x) = e.bg;
+            reason.at<unsigned char>(y, x) = r;
+        }
+    }
+}
+
+void heterodyne_reference(const PatternSet &set, Axis axis, const io::FrameStack &frames,
+                          const DecodeParams &p, cv::Mat &coord, cv::Mat &modulation,
+                          cv::Mat &phase, cv::Mat &mean, cv::Mat &reason) {
+    const auto lv = axis_levels(set, axis);
+    if (lv.size() != 3)
+        throw Error("heterodyne: three levels per axis expected");
+    const cv::Size sz = frames.size();
+    alloc(sz, coord, modulation, phase, mean, reason);
+    const float full = static_cast<float>(frames.full_scale());
+    const float extent = static_cast<float>(extent_of(set, axis));
+    const float per[3] = {static_cast<float>(lv[0].level->period),
+                          static_cast<float>(lv[1].level->period),
+                          static_cast<float>(lv[2].level->period)};
+    const float l01 = per[0] * per[1] / (per[1] - per[0]);
+    const float l02 = per[0] * per[2] / (per[2] - per[0]);
+    const float wrap01 = extent + 0.5f * (l01 - extent);
+    const float tol = static_cast<float>(p.unwrap_tolerance);
+    RowSet rs;
+    for (int y = 0; y < sz.height; ++y) {
+        rs.load(frames, y);
+        for (int x = 0; x < sz.width; ++x) {
+            LevelEval e[3];
+            bool sat = false;
+            float minmod = 0, sumbg = 0;
+            for (int i = 0; i < 3; ++i) {
+                e[i] = eval_level(lv[static_cast<size_t>(i)], rs, x, full);
+                sat |= e[i].sat;
+                minmod = i == 0 ? e[i].mod : std::fmin(minmod, e[i].mod);
+                sumbg += e[i].bg;
+            }
+            const float f0 = e[0].phase / kTwoPi, f1 = e[1].phase / kTwoPi,
+                        f2 = e[2].phase / kTwoPi;
+            float b01 = f0 - f1;
+            b01 -= std::floor(b01);
+            float b02 = f0 - f2;
+            b02 -= std::floor(b02);
+            float x01 = b01 * l01;
+            if (x01 >= wrap01)
+                x01 -= l01;
+            bool inconsistent = false;
+            const float t02 = x01 / l02 - b02;
+            const float k02 = std::nearbyint(t02);
+            // The beats carry the noise of two phases: their tolerance is scaled accordingly.
+            if (std::fabs(t02 - k02) > 2 * tol)
+                inconsistent = true;
+            const float x02 = (k02 + b02) * l02;
+            float xs[3], sum = 0;
+            const float fr[3] = {f0, f1, f2};
+            for (int i = 0; i < 3; ++i) {
+                const float t = x02 / per[i] - fr[i];
+                const float k = std::nearbyint(t);
+                if (std::fabs(t - k) > tol)
+                    inconsistent = true;
+                xs[i] = (k + fr[i]) * per[i];
+                sum += xs[i];
+            }
+            const float xm = sum / 3.0f;
+            for (int i = 0; i < 3; ++i)
+                if (std::fabs(xs[i] - xm) > tol * per[0])
+                    inconsistent = true;
+            const float bg = sumbg / 3.0f;
+            std::uint8_t r = signal_reason(sat, bg, minmod, full, p);
+            if (r == kValid && inconsistent)
+                r = kUnwrapInconsistent;
+            if (r == kValid && (xm < -0.5f || xm > extent - 0.5f))
+                r = kOutsideProjector;
+            coord.at<float>(y, x) = r == kValid ? xm : kNaN;
+            modulation.at<float>(y, x) = minmod;
+            phase.at<float>(y, x) = e[0].phase;
+            mean.at<float>(y, x) = bg;
+            reason.at<unsigned char>(y, x) = r;
+        }
+    }
+}
+
+void gray_reference(const PatternSet &set, const patterns::GrayBlock &g,
+                    const io::FrameStack &frames, const DecodeParams &p, cv::Mat &code,
+                    cv::Mat &reason) {
+    const cv::Size sz = frames.size();
+    code.create(sz, CV_32S);
+    reason.create(sz, CV_8U);
+    const float full = static_cast<float>(frames.full_scale());
+    const int extent = extent_of(set, g.axis);
+    RowSet rs;
+    for (int y = 0; y < sz.height; ++y) {
+        rs.load(frames, y);
+        for (int x = 0; x < sz.width; ++x) {
+            const float white = rs.at(set.white_frame, x), black = rs.at(set.black_frame, x);
+            const float contrast = white - black;
+            std::uint8_t r = kValid;
+            if (white >= full)
+                r = kSaturated;
+            else if (white < static_cast<float>(p.shadow_level) * full)
+                r = kShadow;
+            else if (contrast < static_cast<float>(p.min_modulation) * full)
+                r = kLowModulation;
+            int bits = 0, ambiguous = 0;
+            const float amb = static_cast<float>(p.gray_ambiguity) * contrast;
+            for (int b = 0; b < g.bits; ++b) {
+                const float d =
+                    rs.at(g.first_frame + 2 * b, x) - rs.at(g.first_frame + 2 * b + 1, x);
+                bits = (bits << 1) | (d > 0 ? 1 : 0);
+                ambiguous += std::fabs(d) < amb;
+            }
+            int m = bits; // Gray to binary
+            for (int s = 1; s < 32; s <<= 1)
+                m ^= m >> s;
+            if (r == kValid && ambiguous > 1)
+                r = kCodeAmbiguous;
+            if (r == kValid && m * g.unit >= extent)
+                r = kOutsideProjector;
+            code.at<int>(y, x) = r == kValid ? m : -1;
+            reason.at<unsigned char>(y, x) = r;
+        }
+    }
+}
+
+void gray_psp_reference(const PatternSet &set, Axis axis, const io::FrameStack &frames,
+                        const DecodeParams &p, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
+                        cv::Mat &mean, cv::Mat &reason) {
+    const patterns::GrayBlock *g = nullptr;
+    for (const auto &b : set.gray)
+        if (b.axis == axis)
+            g = &b;
+    const auto lv = axis_levels(set, axis);
+    if (!g || lv.size() != 1)
+        throw Error("gray-psp: one gray block and one level per axis expected");
+    cv::Mat code, greason, sat;
+    gray_reference(set, *g, frames, p, code, greason);
+    wrapped_phase_reference(*lv[0].level, frames, phase, modulation, mean, sat);
+    const cv::Size sz = frames.size();
+    coord.create(sz, CV_32F);
+    reason.create(sz, CV_8U);
+    const float full = static_cast<float>(frames.full_scale());
+    const float per = static_cast<float>(lv[0].level->period);
+    const float extent = static_cast<float>(extent_of(set, axis));
+    const float q = kTwoPi / 4;
+    for (int y = 0; y < sz.height; ++y)
+        for (int x = 0; x < sz.width; ++x) {
+            const float ph = phase.at<float>(y, x);
+            std::uint8_t r = signal_reason(sat.at<unsigned char>(y, x) != 0, mean.at<float>(y, x),
+                                           modulation.at<float>(y, x), full, p);
+            if (r == kValid || r == kLowModulation)
+                r = greason.at<unsigned char>(y, x) != kValid ? greason.at<unsigned char>(y, x) : r;
+            const int m = code.at<int>(y, x);
+            float c = kNaN;
+            if (r == kValid) {
+                const int k1 = m >> 1, k2 = (m + 1) >> 1;
+                const int k = ph < q ? k2 : (ph > 3 * q ? k2 - 1 : k1);
+                // The finest code bit says which half period the pixel is in; away from the
+                // half-period edges it must agree with the phase.
+                const bool even = (m & 1) == 0;
+                if ((ph > 0.5f * q && ph < 1.5f * q && !even) ||
+                    (ph > 2.5f * q && ph < 3.5f * q && even))
+                    r = kUnwrapInconsistent;
+                c = (static_cast<float>(k) + ph / kTwoPi) * per;
+                if (r == kValid && (c < -0.5f || c > extent - 0.5f))
+                    r = kOutsideProjector;
+            }
+            coord.at<float>(y, x) = r == kValid ? c : kNaN;
+            reason.at<unsigned char>(y, x) = r;
+        }
+}
+
+void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const DecodeParams &p) {
+    const cv::Mat src = points.clone();
+    const float lim = static_cast<float>(p.outlier_mm);
+    for (int y = 0; y < src.rows; ++y)
+        for (int x = 0; x < src.cols; ++x) {
+            const cv::Vec3f c = src.at<cv::Vec3f>(y, x);
+            if (!std::isfinite(c[2]))
+                continue;
+            int neighbours = 0, close = 0;
+            for (int dy = -1; dy <= 1; ++dy)
+                for (int dx = -1; dx <= 1; ++dx) {
+                    const int yy = y + dy, xx = x + dx;
+                    if ((!dx && !dy) || yy < 0 || xx < 0 || yy >= src.rows || xx >= src.cols)
+                        continue;
+                    const cv::Vec3f n = src.at<cv::Vec3f>(yy, xx);
+                    if (!std::isfinite(n[2]))
+                        continue;
+                    ++neighbours;
+                    close += std::fabs(n[2] - c[2]) <= lim;
+                }
+            if (neighbours > 0 && close == 0) {
+                points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
+                reason.at<unsigned char>(y, x) = kDepthOutlier;
+            }
+        }
+}
+
+} // namespace fringe::decode

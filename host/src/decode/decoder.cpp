@@ -1,0 +1,131 @@
+// decode(): dispatch of a pattern set to its method, on OpenCL or the C++ reference.
+#include "decode/decoder.hpp"
+
+#include "core/error.hpp"
+#include "ocl/ocl_decode.hpp"
+
+#include <cmath>
+#include <limits>
+
+namespace fringe::decode {
+
+using patterns::Axis;
+using patterns::Method;
+
+namespace {
+std::vector<Axis> axes_of(const patterns::PatternSet &s) {
+    if (s.axes == "xy")
+        return {Axis::X, Axis::Y};
+    return {s.axes == "y" ? Axis::Y : Axis::X};
+}
+} // namespace
+
+DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frames,
+                    const DecodeParams &p, Device device, std::string *device_used) {
+    if (frames.frames.empty())
+        throw Error("decode: no frames");
+    ocl::Runtime *rt = nullptr;
+    std::string used = "cpu-ref";
+    if (device != Device::CpuRef && set.method != Method::Ftp) {
+        std::string why;
+        rt = ocl::Runtime::get(&why);
+        if (!rt && device == Device::OpenCL)
+            throw Error("--device opencl: " + why);
+        if (rt)
+            used = "opencl: " + rt->device_name();
+        else
+            used = "cpu-ref (OpenCL unavailable: " + why + ")";
+    }
+    if (set.method == Method::Ftp && device == Device::OpenCL)
+        used = "cpu-ref (ftp runs its FFT on the CPU)";
+    if (device_used)
+        *device_used = used;
+
+    DecodeResult res;
+    const cv::Size sz = frames.size();
+    res.reason = cv::Mat(sz, CV_8U, cv::Scalar(kValid));
+    bool first = true;
+    for (Axis axis : axes_of(set)) {
+        cv::Mat coord, mod, phase, mean, reason;
+        switch (set.method) {
+            case Method::Psp:
+                if (rt)
+                    ocl::psp(*rt, set, axis, frames, p, coord, mod, phase, mean, reason);
+                else
+                    psp_reference(set, axis, frames, p, coord, mod, phase, mean, reason);
+                break;
+            case Method::Heterodyne:
+                if (rt)
+                    ocl::heterodyne(*rt, set, axis, frames, p, coord, mod, phase, mean, reason);
+                else
+                    heterodyne_reference(set, axis, frames, p, coord, mod, phase, mean, reason);
+                break;
+            case Method::GrayPsp:
+                if (rt)
+                    ocl::gray_psp(*rt, set, axis, frames, p, coord, mod, phase, mean, reason);
+                else
+                    gray_psp_reference(set, axis, frames, p, coord, mod, phase, mean, reason);
+                break;
+            case Method::Gray: {
+                const patterns::GrayBlock *g = nullptr;
+                for (const auto &b : set.gray)
+                    if (b.axis == axis)
+                        g = &b;
+                if (!g)
+                    throw Error("gray: no gray block for an axis of the set");
+                cv::Mat code;
+                if (rt)
+                    ocl::gray(*rt, set, *g, frames, p, code, reason);
+                else
+                    gray_reference(set, *g, frames, p, code, reason);
+                coord.create(sz, CV_32F);
+                const float nan = std::numeric_limits<float>::quiet_NaN();
+                for (int y = 0; y < sz.height; ++y)
+                    for (int x = 0; x < sz.width; ++x) {
+                        const int m = code.at<int>(y, x);
+                        coord.at<float>(y, x) =
+                            m < 0 ? nan : static_cast<float>(m * g->unit + (g->unit - 1) / 2.0);
+                    }
+                cv::Mat w, b;
+                frames.frames[static_cast<size_t>(set.white_frame)].convertTo(w, CV_32F);
+                frames.frames[static_cast<size_t>(set.black_frame)].convertTo(b, CV_32F);
+                mod = w - b;
+                mean = (w + b) * 0.5;
+                break;
+            }
+            case Method::Ftp:
+                ftp_decode(set, frames, p, coord, mod, phase, mean, reason);
+                break;
+        }
+        // A pixel is valid only when every coded axis is.
+        for (int y = 0; y < sz.height; ++y)
+            for (int x = 0; x < sz.width; ++x) {
+                auto &r = res.reason.at<unsigned char>(y, x);
+                if (r == kValid)
+                    r = reason.at<unsigned char>(y, x);
+            }
+        if (axis == Axis::X)
+            res.proj_x = coord;
+        else
+            res.proj_y = coord;
+        if (first) {
+            res.modulation = mod;
+            res.phase = phase;
+            res.intensity = mean;
+            first = false;
+        }
+    }
+    // Drop coordinates of pixels another axis rejected.
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (cv::Mat *m : {&res.proj_x, &res.proj_y}) {
+        if (m->empty())
+            continue;
+        for (int y = 0; y < sz.height; ++y)
+            for (int x = 0; x < sz.width; ++x)
+                if (res.reason.at<unsigned char>(y, x) != kValid)
+                    m->at<float>(y, x) = nan;
+    }
+    return res;
+}
+
+} // namespace fringe::decode

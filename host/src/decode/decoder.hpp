@@ -1,0 +1,97 @@
+// Decoding captured frames into projector coordinates, per camera pixel, with a reason for every
+// rejected pixel. Each method has a C++ reference here; the OpenCL kernels (host/src/ocl/) do the
+// same per-pixel work and are tested against it.
+#pragma once
+
+#include "io/frames.hpp"
+#include "patterns/pattern_set.hpp"
+
+#include <opencv2/core.hpp>
+
+#include <cstdint>
+#include <string>
+
+namespace fringe::decode {
+
+// Why a pixel has no point. Stored per pixel in DecodeResult::reason (CV_8U).
+enum Reason : std::uint8_t {
+    kValid = 0,
+    kShadow = 1,             // too dark: no projector light reaches the pixel
+    kLowModulation = 2,      // fringe contrast below the threshold
+    kSaturated = 3,          // a sample at full scale
+    kUnwrapInconsistent = 4, // the levels / codes disagree about the fringe order
+    kCodeAmbiguous = 5,      // more than one Gray bit undecidable
+    kOutsideProjector = 6,   // decoded coordinate outside the projector image
+    kNoAnchor = 7,           // FTP: region without an absolute phase reference
+    kTriangulation = 8,      // no point in front of both devices
+    kDepthOutlier = 9,       // depth far from all its neighbours (mixed pixel at an edge)
+    kReasonCount = 10
+};
+const char *reason_name(std::uint8_t r);
+
+// Thresholds, as fractions of the sensor full scale unless stated.
+struct DecodeParams {
+    double shadow_level = 0.03;    // brightest sample (A + B, or white) below this: shadow
+    double min_modulation = 0.015; // B of the finest level (or white - black) below this
+    double unwrap_tolerance = 0.2; // max disagreement between levels, in cycles of the finer one
+    double min_modulation_ratio = 0.5; // B(finer) / B(coarser) below this: mixed pixel
+    double gray_ambiguity = 0.15;      // |I - I_inv| below this x (white - black): undecidable bit
+    double ftp_band = 0.5;             // FTP band-pass radius, fraction of the carrier frequency
+    double ftp_max_step = 1.2;         // FTP unwrapping: largest wrapped phase step between
+                                       // neighbours that joins them (radians)
+    int ftp_direction = 1;             // +1 when the projector column grows with the camera column
+                                       // (decode() sets it from the calibration), else -1
+    double outlier_mm = 1.0;           // depth filter: further than this from every 8-neighbour
+                                       // (and neighbours exist) rejects the point
+};
+
+struct DecodeResult {
+    cv::Mat proj_x, proj_y; // CV_32F projector coordinates, NaN where invalid (empty if the
+                            // axis is not coded)
+    cv::Mat phase;          // CV_32F wrapped phase of the finest level of the first axis
+    cv::Mat modulation;     // CV_32F finest-level modulation B (DN)
+    cv::Mat intensity;      // CV_32F mean brightness (DN)
+    cv::Mat reason;         // CV_8U Reason
+};
+
+enum class Device { Auto, OpenCL, CpuRef };
+
+// Decodes `frames` (already checked against the set's frame count). `device_used` receives
+// "opencl: <device name>" or "cpu-ref" (and why, when Auto fell back).
+DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frames,
+                    const DecodeParams &params, Device device, std::string *device_used = nullptr);
+
+// ---- C++ reference of each stage (used by decode and by the kernel tests)
+// -------------------------
+
+// Temporal phase shifting, hierarchical unwrapping over the levels of one axis (coarse first).
+// Writes coordinate (NaN invalid), finest modulation, wrapped finest phase, mean and reason.
+void psp_reference(const patterns::PatternSet &set, patterns::Axis axis,
+                   const io::FrameStack &frames, const DecodeParams &params, cv::Mat &coord,
+                   cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
+// Wrapped phase of one level: phase [0, 2pi), modulation B, background A, saturated flag.
+void wrapped_phase_reference(const patterns::PhaseLevel &level, const io::FrameStack &frames,
+                             cv::Mat &phase, cv::Mat &modulation, cv::Mat &background,
+                             cv::Mat &saturated);
+// Gray code of one block: code index (CV_32S, -1 invalid) and reason.
+void gray_reference(const patterns::PatternSet &set, const patterns::GrayBlock &block,
+                    const io::FrameStack &frames, const DecodeParams &params, cv::Mat &code,
+                    cv::Mat &reason);
+// Heterodyne unwrapping of the three levels of one axis.
+void heterodyne_reference(const patterns::PatternSet &set, patterns::Axis axis,
+                          const io::FrameStack &frames, const DecodeParams &params, cv::Mat &coord,
+                          cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
+// Gray-code-assisted (complementary) unwrapping of one axis.
+void gray_psp_reference(const patterns::PatternSet &set, patterns::Axis axis,
+                        const io::FrameStack &frames, const DecodeParams &params, cv::Mat &coord,
+                        cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
+// Fourier-transform profilometry (Takeda) with quality-guided unwrapping and the marker anchor.
+void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
+                const DecodeParams &params, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
+                cv::Mat &mean, cv::Mat &reason);
+
+// Rejects points further than params.outlier_mm from all of their valid 8-neighbours; sets
+// reason kDepthOutlier and NaN in `points` (CV_32FC3).
+void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const DecodeParams &params);
+
+} // namespace fringe::decode

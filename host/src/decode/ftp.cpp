@@ -1,0 +1,236 @@
+// Fourier-transform profilometry (Takeda, Ina & Kobayashi 1982) for one carrier frame:
+//   1. 2-D DFT of the frame;
+//   2. the carrier lobe is the strongest peak with a positive x frequency away from DC;
+//   3. band-pass: a 2-D Hann window of radius ftp_band x |carrier| centred on the lobe (it keeps
+//      the lobe, rejects DC and the second harmonic which lie one carrier away);
+//   4. inverse DFT: c = (B/2) exp(i phi) per pixel, phi wrapped, B = 2|c|;
+//   5. quality-guided spatial unwrapping (highest modulation first, never across a wrapped step
+//      larger than ftp_max_step);
+//   6. absolute order per unwrapped region from the marker stripe of the reference frame (the
+//      stripe is centred on a column of phase 0 and half a period wide, so the rounding margin is
+//      a quarter period); regions without a consistent marker are rejected (kNoAnchor).
+#include "decode/decoder.hpp"
+
+#include "core/error.hpp"
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <queue>
+
+namespace fringe::decode {
+
+namespace {
+constexpr double kPi = 3.14159265358979323846;
+double wrap_pm_pi(double a) {
+    a = std::fmod(a + kPi, 2 * kPi);
+    if (a < 0)
+        a += 2 * kPi;
+    return a - kPi;
+}
+} // namespace
+
+void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
+                const DecodeParams &p, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
+                cv::Mat &mean, cv::Mat &reason) {
+    if (set.reference_frame < 0)
+        throw Error("ftp: the pattern set has no reference frame, so the phase cannot be made "
+                    "absolute (make the set without --no-reference)");
+    const cv::Size sz = frames.size();
+    const double full = frames.full_scale();
+    cv::Mat img, ref;
+    frames.frames[static_cast<size_t>(set.carrier_frame)].convertTo(img, CV_32F);
+    frames.frames[static_cast<size_t>(set.reference_frame)].convertTo(ref, CV_32F);
+
+    // 1. spectrum
+    const int W = cv::getOptimalDFTSize(sz.width), H = cv::getOptimalDFTSize(sz.height);
+    cv::Mat padded;
+    const cv::Scalar m0 = cv::mean(img);
+    cv::copyMakeBorder(img - m0, padded, 0, H - sz.height, 0, W - sz.width, cv::BORDER_CONSTANT, 0);
+    cv::Mat spec;
+    cv::dft(padded, spec, cv::DFT_COMPLEX_OUTPUT);
+
+    // 2. carrier peak: positive fx beyond the DC neighbourhood, |fy| < fx
+    double best = -1;
+    int bu = 0, bv = 0;
+    for (int v = -H / 2 + 1; v < H / 2; ++v) {
+        const int row = (v + H) % H;
+        const auto *sp = spec.ptr<cv::Vec2f>(row);
+        for (int u = 3; u < W / 2; ++u) {
+            if (std::abs(v) >= u)
+                continue;
+            const double mag = std::hypot(sp[u][0], sp[u][1]);
+            if (mag > best) {
+                best = mag;
+                bu = u;
+                bv = v;
+            }
+        }
+    }
+    const double fx0 = static_cast<double>(bu) / W, fy0 = static_cast<double>(bv) / H;
+    const double f0 = std::hypot(fx0, fy0);
+    const double radius = p.ftp_band * f0;
+
+    // 3. band-pass: Hann window around the lobe
+    for (int row = 0; row < H; ++row) {
+        const int v = row <= H / 2 ? row : row - H;
+        auto *sp = spec.ptr<cv::Vec2f>(row);
+        for (int col = 0; col < W; ++col) {
+            const int u = col <= W / 2 ? col : col - W;
+            const double d =
+                std::hypot(static_cast<double>(u) / W - fx0, static_cast<double>(v) / H - fy0) /
+                radius;
+            const float w = d < 1 ? static_cast<float>(0.5 * (1 + std::cos(kPi * d))) : 0.0f;
+            sp[col] *= w;
+        }
+    }
+    // 4. analytic signal
+    cv::Mat analytic;
+    cv::idft(spec, analytic, cv::DFT_SCALE | cv::DFT_COMPLEX_OUTPUT);
+    const double period_cam = 1.0 / std::max(f0, 1e-9);
+
+    phase.create(sz, CV_32F);
+    modulation.create(sz, CV_32F);
+    reason.create(sz, CV_8U);
+    coord.create(sz, CV_32F);
+    // Background: the fringe frame low-passed over about a carrier period.
+    cv::GaussianBlur(img, mean, cv::Size(), std::max(1.0, period_cam));
+    const int dir = p.ftp_direction >= 0 ? 1 : -1;
+    cv::Mat valid(sz, CV_8U, cv::Scalar(0));
+    for (int y = 0; y < sz.height; ++y)
+        for (int x = 0; x < sz.width; ++x) {
+            const cv::Vec2f c = analytic.at<cv::Vec2f>(y, x);
+            double ph = dir * std::atan2(c[1], c[0]);
+            if (ph < 0)
+                ph += 2 * kPi;
+            const float b = 2 * std::hypot(c[0], c[1]);
+            phase.at<float>(y, x) = static_cast<float>(ph);
+            modulation.at<float>(y, x) = b;
+            const float a = mean.at<float>(y, x);
+            const float vmax =
+                frames.bits == 16
+                    ? frames.frames[static_cast<size_t>(set.carrier_frame)].at<unsigned short>(y, x)
+                    : frames.frames[static_cast<size_t>(set.carrier_frame)].at<unsigned char>(y, x);
+            std::uint8_t r = kValid;
+            if (vmax >= full || ref.at<float>(y, x) >= full)
+                r = kSaturated;
+            else if (a + b < p.shadow_level * full)
+                r = kShadow;
+            else if (b < p.min_modulation * full || b < 0.25 * a)
+                r = kLowModulation;
+            reason.at<unsigned char>(y, x) = r;
+            valid.at<unsigned char>(y, x) = r == kValid ? 255 : 0;
+        }
+    // The band-pass smears edges over about half a carrier period: keep away from them.
+    const int erode = std::max(1, static_cast<int>(std::ceil(0.5 * period_cam)));
+    cv::Mat eroded;
+    cv::erode(valid, eroded,
+              cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * erode + 1, 2 * erode + 1)));
+    for (int y = 0; y < sz.height; ++y)
+        for (int x = 0; x < sz.width; ++x)
+            if (valid.at<unsigned char>(y, x) && !eroded.at<unsigned char>(y, x))
+                reason.at<unsigned char>(y, x) = kLowModulation;
+
+    // 5. quality-guided unwrapping into regions
+    const int n = sz.width * sz.height;
+    std::vector<double> un(static_cast<size_t>(n), 0.0);
+    std::vector<int> region(static_cast<size_t>(n), -1);
+    std::vector<int> order;
+    order.reserve(static_cast<size_t>(n));
+    const auto *mod = modulation.ptr<float>(0);
+    const auto *ph = phase.ptr<float>(0);
+    const auto *rs = reason.ptr<unsigned char>(0);
+    for (int i = 0; i < n; ++i)
+        if (rs[i] == kValid)
+            order.push_back(i);
+    std::sort(order.begin(), order.end(), [&](int a, int b) { return mod[a] > mod[b]; });
+    int regions = 0;
+    using Item = std::pair<float, int>;
+    for (int seed : order) {
+        if (region[static_cast<size_t>(seed)] >= 0)
+            continue;
+        const int id = regions++;
+        region[static_cast<size_t>(seed)] = id;
+        un[static_cast<size_t>(seed)] = ph[seed];
+        std::priority_queue<Item> pq;
+        pq.push({mod[seed], seed});
+        while (!pq.empty()) {
+            const int i = pq.top().second;
+            pq.pop();
+            const int y = i / sz.width, x = i % sz.width;
+            const int nb[4][2] = {{x - 1, y}, {x + 1, y}, {x, y - 1}, {x, y + 1}};
+            for (const auto &q : nb) {
+                if (q[0] < 0 || q[1] < 0 || q[0] >= sz.width || q[1] >= sz.height)
+                    continue;
+                const int j = q[1] * sz.width + q[0];
+                if (rs[j] != kValid || region[static_cast<size_t>(j)] >= 0)
+                    continue;
+                const double step = wrap_pm_pi(ph[j] - ph[i]);
+                if (std::fabs(step) > p.ftp_max_step)
+                    continue;
+                region[static_cast<size_t>(j)] = id;
+                un[static_cast<size_t>(j)] = un[static_cast<size_t>(i)] + step;
+                pq.push({mod[j], j});
+            }
+        }
+    }
+
+    // 6. anchors from the marker stripe: reference brighter than 1.5 x the fringe background.
+    std::vector<std::map<long, int>> votes(static_cast<size_t>(regions));
+    const double per = set.carrier_period;
+    for (int i = 0; i < n; ++i) {
+        const int id = region[static_cast<size_t>(i)];
+        if (id < 0)
+            continue;
+        const int y = i / sz.width, x = i % sz.width;
+        if (ref.at<float>(y, x) > 1.5f * mean.at<float>(y, x)) {
+            const long k =
+                std::lround(set.marker_center / per - un[static_cast<size_t>(i)] / (2 * kPi));
+            votes[static_cast<size_t>(id)][k]++;
+        }
+    }
+    std::vector<long> offset(static_cast<size_t>(regions), 0);
+    std::vector<bool> anchored(static_cast<size_t>(regions), false);
+    for (int id = 0; id < regions; ++id) {
+        int total = 0, top = 0;
+        long best_k = 0;
+        for (const auto &kv : votes[static_cast<size_t>(id)]) {
+            total += kv.second;
+            if (kv.second > top) {
+                top = kv.second;
+                best_k = kv.first;
+            }
+        }
+        if (top >= 5 && top >= 0.8 * total) {
+            anchored[static_cast<size_t>(id)] = true;
+            offset[static_cast<size_t>(id)] = best_k;
+        }
+    }
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    for (int i = 0; i < n; ++i) {
+        const int y = i / sz.width, x = i % sz.width;
+        float c = nan;
+        auto &r = reason.at<unsigned char>(y, x);
+        const int id = region[static_cast<size_t>(i)];
+        if (r == kValid) {
+            if (id < 0 || !anchored[static_cast<size_t>(id)]) {
+                r = kNoAnchor;
+            } else {
+                c = static_cast<float>((un[static_cast<size_t>(i)] / (2 * kPi) +
+                                        static_cast<double>(offset[static_cast<size_t>(id)])) *
+                                       per);
+                if (c < -0.5f || c > set.width - 0.5f) {
+                    r = kOutsideProjector;
+                    c = nan;
+                }
+            }
+        }
+        coord.at<float>(y, x) = c;
+    }
+}
+
+} // namespace fringe::decode

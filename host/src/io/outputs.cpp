@@ -1,0 +1,151 @@
+// PLY, pictures and text outputs.
+#include "io/outputs.hpp"
+
+#include "core/error.hpp"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+
+namespace fringe::io {
+
+size_t write_ply(const std::string &path, const cv::Mat &points, const cv::Mat &intensity,
+                 const cv::Mat &quality) {
+    CV_Assert(points.type() == CV_32FC3);
+    size_t n = 0;
+    for (int y = 0; y < points.rows; ++y)
+        for (int x = 0; x < points.cols; ++x) {
+            const auto &p = points.at<cv::Vec3f>(y, x);
+            n += std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]);
+        }
+    std::ofstream out(path, std::ios::binary);
+    if (!out)
+        throw Error(path + ": cannot create the point cloud file");
+    out << "ply\nformat binary_little_endian 1.0\ncomment fringe structured-light scan, "
+           "millimetres, camera frame\nelement vertex "
+        << n
+        << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\n"
+           "property uchar green\nproperty uchar blue\nproperty float intensity\n"
+           "property float quality\nend_header\n";
+    std::vector<char> buf;
+    buf.reserve(n * 23);
+    auto put_f = [&](float v) {
+        char b[4];
+        std::memcpy(b, &v, 4); // little-endian hosts only (x86, ARM Linux)
+        buf.insert(buf.end(), b, b + 4);
+    };
+    for (int y = 0; y < points.rows; ++y)
+        for (int x = 0; x < points.cols; ++x) {
+            const auto &p = points.at<cv::Vec3f>(y, x);
+            if (!(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2])))
+                continue;
+            const float in = intensity.empty() ? 1.0f : intensity.at<float>(y, x);
+            const float q = quality.empty() ? 1.0f : quality.at<float>(y, x);
+            put_f(p[0]);
+            put_f(p[1]);
+            put_f(p[2]);
+            const auto g = static_cast<char>(
+                static_cast<unsigned char>(std::lround(std::fmin(1.0, std::fmax(0.0, in)) * 255)));
+            buf.push_back(g);
+            buf.push_back(g);
+            buf.push_back(g);
+            put_f(in);
+            put_f(q);
+        }
+    out.write(buf.data(), static_cast<std::streamsize>(buf.size()));
+    if (!out)
+        throw Error(path + ": write failed");
+    return n;
+}
+
+void write_scaled_png(const std::string &path, const cv::Mat &value, double lo, double hi) {
+    cv::Mat out(value.size(), CV_8U, cv::Scalar(0));
+    const double span = hi > lo ? hi - lo : 1.0;
+    for (int y = 0; y < value.rows; ++y)
+        for (int x = 0; x < value.cols; ++x) {
+            const float v = value.at<float>(y, x);
+            if (std::isfinite(v))
+                out.at<unsigned char>(y, x) = static_cast<unsigned char>(
+                    std::lround(std::fmin(255.0, std::fmax(0.0, (v - lo) / span * 255.0))));
+        }
+    if (!cv::imwrite(path, out))
+        throw Error(path + ": cannot write the picture");
+}
+
+cv::Vec2d write_depth_pictures(const std::string &dir, const cv::Mat &depth) {
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (int y = 0; y < depth.rows; ++y)
+        for (int x = 0; x < depth.cols; ++x) {
+            const float v = depth.at<float>(y, x);
+            if (std::isfinite(v)) {
+                lo = std::fmin(lo, v);
+                hi = std::fmax(hi, v);
+            }
+        }
+    if (!(lo <= hi))
+        lo = hi = 0;
+    const std::string base = (std::filesystem::path(dir) / "depth").string();
+    cv::Mat gray(depth.size(), CV_8U, cv::Scalar(0)), mask(depth.size(), CV_8U, cv::Scalar(0));
+    cv::Mat d16(depth.size(), CV_16U, cv::Scalar(0));
+    const double span = hi > lo ? hi - lo : 1.0;
+    for (int y = 0; y < depth.rows; ++y)
+        for (int x = 0; x < depth.cols; ++x) {
+            const float v = depth.at<float>(y, x);
+            if (!std::isfinite(v))
+                continue;
+            // Near is warm: 255 at the nearest point.
+            gray.at<unsigned char>(y, x) =
+                static_cast<unsigned char>(std::lround(255.0 - (v - lo) / span * 254.0));
+            mask.at<unsigned char>(y, x) = 255;
+            d16.at<unsigned short>(y, x) = static_cast<unsigned short>(
+                std::lround(std::fmin(65535.0, std::fmax(1.0, v * 10.0))));
+        }
+    cv::Mat colour;
+    cv::applyColorMap(gray, colour, cv::COLORMAP_TURBO);
+    colour.setTo(cv::Scalar(0, 0, 0), mask == 0);
+    if (!cv::imwrite(base + ".png", colour))
+        throw Error(base + ".png: cannot write the depth picture");
+    if (!cv::imwrite(base + "16.png", d16))
+        throw Error(base + "16.png: cannot write the 16-bit depth");
+    if (!cv::imwrite(base + ".tiff", depth))
+        throw Error(base + ".tiff: cannot write the float depth");
+    return {lo, hi};
+}
+
+void write_reason_png(const std::string &path, const cv::Mat &reason) {
+    static const cv::Vec3b kColours[] = {
+        {255, 255, 255}, // 0 valid: white
+        {40, 40, 40},    // 1 shadow / no signal: dark gray
+        {255, 0, 0},     // 2 low modulation: blue
+        {0, 0, 255},     // 3 saturated: red
+        {0, 255, 255},   // 4 unwrap inconsistent: yellow
+        {255, 0, 255},   // 5 code ambiguous: magenta
+        {0, 128, 255},   // 6 outside the projector: orange
+        {128, 128, 0},   // 7 no phase anchor: teal
+        {0, 255, 0},     // 8 triangulation failed: green
+        {128, 0, 128},   // 9 depth outlier: purple
+    };
+    cv::Mat out(reason.size(), CV_8UC3);
+    for (int y = 0; y < reason.rows; ++y)
+        for (int x = 0; x < reason.cols; ++x) {
+            const unsigned r = reason.at<unsigned char>(y, x);
+            out.at<cv::Vec3b>(y, x) = r < 10 ? kColours[r] : cv::Vec3b(128, 128, 128);
+        }
+    if (!cv::imwrite(path, out))
+        throw Error(path + ": cannot write the reason picture");
+}
+
+void write_text(const std::string &path, const std::string &text) {
+    std::ofstream out(path);
+    out << text;
+    if (!out)
+        throw Error(path + ": cannot write");
+}
+
+} // namespace fringe::io

@@ -1,0 +1,327 @@
+// Host side of the decode kernels: buffers over the packed frame stack and the output images
+// (zero-copy where the device shares host memory), argument tables, launch, read back.
+#include "ocl/ocl_decode.hpp"
+
+#include "core/error.hpp"
+#include "decode/phase.hpp"
+
+#include <vector>
+
+namespace fringe::ocl {
+
+using patterns::Axis;
+using patterns::PatternSet;
+using patterns::PhaseLevel;
+
+namespace {
+
+struct Buffer {
+    cl_mem mem = nullptr;
+    Buffer() = default;
+    Buffer(const Buffer &) = delete;
+    Buffer &operator=(const Buffer &) = delete;
+    ~Buffer() {
+        if (mem)
+            clReleaseMemObject(mem);
+    }
+};
+
+void make_input(Runtime &rt, Buffer &b, const void *data, size_t bytes) {
+    cl_int err = CL_SUCCESS;
+    b.mem = clCreateBuffer(rt.context(), CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes,
+                           const_cast<void *>(data), &err);
+    check(err, "clCreateBuffer(input)");
+}
+void make_output(Runtime &rt, Buffer &b, cv::Mat &m) {
+    CV_Assert(m.isContinuous());
+    cl_int err = CL_SUCCESS;
+    b.mem = clCreateBuffer(rt.context(), CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR,
+                           m.total() * m.elemSize(), m.data, &err);
+    check(err, "clCreateBuffer(output)");
+}
+// Makes the device's writes visible in the host memory behind the buffer.
+void sync_output(Runtime &rt, Buffer &b, cv::Mat &m) {
+    if (!b.mem)
+        return;
+    cl_int err = CL_SUCCESS;
+    const size_t bytes = m.total() * m.elemSize();
+    void *p = clEnqueueMapBuffer(rt.queue(), b.mem, CL_TRUE, CL_MAP_READ, 0, bytes, 0, nullptr,
+                                 nullptr, &err);
+    check(err, "clEnqueueMapBuffer");
+    check(clEnqueueUnmapMemObject(rt.queue(), b.mem, p, 0, nullptr, nullptr), "clEnqueueUnmap");
+}
+
+struct FrameBuffer {
+    io::FrameStack packed_copy;
+    Buffer buf;
+    int is16 = 0;
+    int npix = 0;
+};
+void upload_frames(Runtime &rt, const io::FrameStack &frames, FrameBuffer &fb) {
+    const io::FrameStack *src = &frames;
+    if (!frames.packed()) {
+        fb.packed_copy = frames;
+        fb.packed_copy.storage.reset();
+        for (auto &f : fb.packed_copy.frames)
+            f = f.clone();
+        fb.packed_copy.pack();
+        src = &fb.packed_copy;
+    }
+    fb.is16 = src->bits == 16 ? 1 : 0;
+    fb.npix = static_cast<int>(src->frames[0].total());
+    make_input(rt, fb.buf, src->data(), src->frame_bytes() * src->frames.size());
+}
+
+struct LevelTables {
+    std::vector<cl_int4> levels;
+    std::vector<float> periods, coef;
+};
+LevelTables level_tables(const std::vector<const PhaseLevel *> &lv) {
+    LevelTables t;
+    int offset = 0;
+    for (const auto *l : lv) {
+        const bool linear = decode::algorithm_is_linear(l->algorithm);
+        cl_int4 v;
+        v.s[0] = l->first_frame;
+        v.s[1] = l->steps;
+        v.s[2] = linear ? 1 : 0;
+        v.s[3] = offset;
+        t.levels.push_back(v);
+        t.periods.push_back(static_cast<float>(l->period));
+        if (linear) {
+            const auto e = decode::linear_estimator(l->algorithm, l->steps);
+            for (int k = 0; k < l->steps; ++k) {
+                t.coef.push_back(e.s[static_cast<size_t>(k)]);
+                t.coef.push_back(e.c[static_cast<size_t>(k)]);
+                t.coef.push_back(e.a[static_cast<size_t>(k)]);
+            }
+        } else {
+            for (int k = 0; k < 3 * l->steps; ++k)
+                t.coef.push_back(0.0f);
+        }
+        offset += l->steps;
+    }
+    return t;
+}
+std::vector<const PhaseLevel *> axis_levels(const PatternSet &set, Axis axis) {
+    std::vector<const PhaseLevel *> out;
+    for (const auto &l : set.levels)
+        if (l.axis == axis)
+            out.push_back(&l);
+    return out;
+}
+
+template <typename T> void arg(cl_kernel k, cl_uint i, const T &v) {
+    check(clSetKernelArg(k, i, sizeof(T), &v), "clSetKernelArg");
+}
+void arg_mem(cl_kernel k, cl_uint i, const Buffer &b) {
+    check(clSetKernelArg(k, i, sizeof(cl_mem), b.mem ? &b.mem : nullptr), "clSetKernelArg");
+}
+void launch(Runtime &rt, cl_kernel k, int npix) {
+    const size_t local = 64;
+    const size_t global = (static_cast<size_t>(npix) + local - 1) / local * local;
+    check(clEnqueueNDRangeKernel(rt.queue(), k, 1, nullptr, &global, nullptr, 0, nullptr, nullptr),
+          "clEnqueueNDRangeKernel");
+}
+
+int extent_of(const PatternSet &s, Axis a) {
+    return a == Axis::X ? s.width : s.height;
+}
+
+struct PhaseOutputs {
+    Buffer coord, mod, phase, mean, reason;
+};
+void alloc_outputs(Runtime &rt, cv::Size sz, cv::Mat &coord, cv::Mat &mod, cv::Mat &phase,
+                   cv::Mat &mean, cv::Mat &reason, bool aux, PhaseOutputs &o) {
+    coord.create(sz, CV_32F);
+    mod.create(sz, CV_32F);
+    reason.create(sz, CV_8U);
+    make_output(rt, o.coord, coord);
+    make_output(rt, o.mod, mod);
+    make_output(rt, o.reason, reason);
+    if (aux) {
+        phase.create(sz, CV_32F);
+        mean.create(sz, CV_32F);
+        make_output(rt, o.phase, phase);
+        make_output(rt, o.mean, mean);
+    } else {
+        phase.release();
+        mean.release();
+    }
+}
+void sync_outputs(Runtime &rt, PhaseOutputs &o, cv::Mat &coord, cv::Mat &mod, cv::Mat &phase,
+                  cv::Mat &mean, cv::Mat &reason) {
+    sync_output(rt, o.coord, coord);
+    sync_output(rt, o.mod, mod);
+    sync_output(rt, o.reason, reason);
+    sync_output(rt, o.phase, phase);
+    sync_output(rt, o.mean, mean);
+}
+} // namespace
+
+void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &frames,
+         const decode::DecodeParams &p, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
+         cv::Mat &mean, cv::Mat &reason, bool aux) {
+    const auto lv = axis_levels(set, axis);
+    if (lv.empty())
+        throw Error("psp: no levels for this axis");
+    FrameBuffer fb;
+    upload_frames(rt, frames, fb);
+    const LevelTables t = level_tables(lv);
+    const float extent = static_cast<float>(extent_of(set, axis));
+    const float p0 = t.periods[0];
+    const std::vector<float> prm = {static_cast<float>(frames.full_scale()),
+                                    extent,
+                                    extent + 0.5f * (p0 - extent),
+                                    static_cast<float>(p.unwrap_tolerance),
+                                    static_cast<float>(p.min_modulation_ratio),
+                                    static_cast<float>(p.shadow_level),
+                                    static_cast<float>(p.min_modulation)};
+    Buffer blev, bper, bcoef, bprm;
+    make_input(rt, blev, t.levels.data(), t.levels.size() * sizeof(cl_int4));
+    make_input(rt, bper, t.periods.data(), t.periods.size() * sizeof(float));
+    make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
+    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
+    PhaseOutputs o;
+    alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, aux, o);
+    cl_kernel k = rt.kernel("psp_decode");
+    arg_mem(k, 0, fb.buf);
+    arg(k, 1, static_cast<cl_int>(fb.is16));
+    arg(k, 2, static_cast<cl_int>(fb.npix));
+    arg(k, 3, static_cast<cl_int>(lv.size()));
+    arg_mem(k, 4, blev);
+    arg_mem(k, 5, bper);
+    arg_mem(k, 6, bcoef);
+    arg_mem(k, 7, bprm);
+    arg_mem(k, 8, o.coord);
+    arg_mem(k, 9, o.mod);
+    arg_mem(k, 10, o.phase);
+    arg_mem(k, 11, o.mean);
+    arg_mem(k, 12, o.reason);
+    launch(rt, k, fb.npix);
+    sync_outputs(rt, o, coord, modulation, phase, mean, reason);
+    check(clFinish(rt.queue()), "clFinish");
+}
+
+void heterodyne(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &frames,
+                const decode::DecodeParams &p, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
+                cv::Mat &mean, cv::Mat &reason) {
+    const auto lv = axis_levels(set, axis);
+    if (lv.size() != 3)
+        throw Error("heterodyne: three levels per axis expected");
+    FrameBuffer fb;
+    upload_frames(rt, frames, fb);
+    const LevelTables t = level_tables(lv);
+    const std::vector<float> prm = {
+        static_cast<float>(frames.full_scale()), static_cast<float>(extent_of(set, axis)),
+        static_cast<float>(p.unwrap_tolerance), static_cast<float>(p.shadow_level),
+        static_cast<float>(p.min_modulation)};
+    Buffer blev, bper, bcoef, bprm;
+    make_input(rt, blev, t.levels.data(), t.levels.size() * sizeof(cl_int4));
+    make_input(rt, bper, t.periods.data(), t.periods.size() * sizeof(float));
+    make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
+    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
+    PhaseOutputs o;
+    alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, true, o);
+    cl_kernel k = rt.kernel("heterodyne_decode");
+    arg_mem(k, 0, fb.buf);
+    arg(k, 1, static_cast<cl_int>(fb.is16));
+    arg(k, 2, static_cast<cl_int>(fb.npix));
+    arg_mem(k, 3, blev);
+    arg_mem(k, 4, bper);
+    arg_mem(k, 5, bcoef);
+    arg_mem(k, 6, bprm);
+    arg_mem(k, 7, o.coord);
+    arg_mem(k, 8, o.mod);
+    arg_mem(k, 9, o.phase);
+    arg_mem(k, 10, o.mean);
+    arg_mem(k, 11, o.reason);
+    launch(rt, k, fb.npix);
+    sync_outputs(rt, o, coord, modulation, phase, mean, reason);
+    check(clFinish(rt.queue()), "clFinish");
+}
+
+static void gray_on(Runtime &rt, const PatternSet &set, const patterns::GrayBlock &g,
+                    FrameBuffer &fb, double full, const decode::DecodeParams &p, cv::Mat &code,
+                    cv::Mat &reason, Buffer &bcode, Buffer &breason) {
+    const std::vector<cl_int> ip = {set.white_frame, set.black_frame, g.first_frame, g.bits,
+                                    g.unit};
+    const std::vector<float> prm = {
+        static_cast<float>(full), static_cast<float>(extent_of(set, g.axis)),
+        static_cast<float>(p.shadow_level), static_cast<float>(p.min_modulation),
+        static_cast<float>(p.gray_ambiguity)};
+    Buffer bip, bprm;
+    make_input(rt, bip, ip.data(), ip.size() * sizeof(cl_int));
+    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
+    make_output(rt, bcode, code);
+    make_output(rt, breason, reason);
+    cl_kernel k = rt.kernel("gray_decode");
+    arg_mem(k, 0, fb.buf);
+    arg(k, 1, static_cast<cl_int>(fb.is16));
+    arg(k, 2, static_cast<cl_int>(fb.npix));
+    arg_mem(k, 3, bip);
+    arg_mem(k, 4, bprm);
+    arg_mem(k, 5, bcode);
+    arg_mem(k, 6, breason);
+    launch(rt, k, fb.npix);
+    check(clFinish(rt.queue()), "clFinish");
+}
+
+void gray(Runtime &rt, const PatternSet &set, const patterns::GrayBlock &block,
+          const io::FrameStack &frames, const decode::DecodeParams &p, cv::Mat &code,
+          cv::Mat &reason) {
+    FrameBuffer fb;
+    upload_frames(rt, frames, fb);
+    code.create(frames.size(), CV_32S);
+    reason.create(frames.size(), CV_8U);
+    Buffer bcode, breason;
+    gray_on(rt, set, block, fb, frames.full_scale(), p, code, reason, bcode, breason);
+    sync_output(rt, bcode, code);
+    sync_output(rt, breason, reason);
+    check(clFinish(rt.queue()), "clFinish");
+}
+
+void gray_psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &frames,
+              const decode::DecodeParams &p, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
+              cv::Mat &mean, cv::Mat &reason) {
+    const patterns::GrayBlock *g = nullptr;
+    for (const auto &b : set.gray)
+        if (b.axis == axis)
+            g = &b;
+    const auto lv = axis_levels(set, axis);
+    if (!g || lv.size() != 1)
+        throw Error("gray-psp: one gray block and one level per axis expected");
+    FrameBuffer fb;
+    upload_frames(rt, frames, fb);
+    cv::Mat code(frames.size(), CV_32S), greason(frames.size(), CV_8U);
+    Buffer bcode, bgreason;
+    gray_on(rt, set, *g, fb, frames.full_scale(), p, code, greason, bcode, bgreason);
+    const LevelTables t = level_tables(lv);
+    const std::vector<float> prm = {
+        static_cast<float>(frames.full_scale()), static_cast<float>(extent_of(set, axis)),
+        static_cast<float>(p.shadow_level), static_cast<float>(p.min_modulation), t.periods[0]};
+    Buffer bcoef, bprm;
+    make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
+    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
+    PhaseOutputs o;
+    alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, true, o);
+    cl_kernel k = rt.kernel("gray_psp_decode");
+    arg_mem(k, 0, fb.buf);
+    arg(k, 1, static_cast<cl_int>(fb.is16));
+    arg(k, 2, static_cast<cl_int>(fb.npix));
+    arg(k, 3, t.levels[0]);
+    arg_mem(k, 4, bcoef);
+    arg_mem(k, 5, bprm);
+    arg_mem(k, 6, bcode);
+    arg_mem(k, 7, bgreason);
+    arg_mem(k, 8, o.coord);
+    arg_mem(k, 9, o.mod);
+    arg_mem(k, 10, o.phase);
+    arg_mem(k, 11, o.mean);
+    arg_mem(k, 12, o.reason);
+    launch(rt, k, fb.npix);
+    sync_outputs(rt, o, coord, modulation, phase, mean, reason);
+    check(clFinish(rt.queue()), "clFinish");
+}
+
+} // namespace fringe::ocl

@@ -1,0 +1,26 @@
+// The decode stages on an OpenCL device: same inputs, outputs and reasons as the C++ references
+// of decode/decoder.hpp (psp_reference, heterodyne_reference, gray_reference,
+// gray_psp_reference). Throws fringe::Error on an OpenCL failure.
+#pragma once
+
+#include "decode/decoder.hpp"
+#include "ocl/runtime.hpp"
+
+namespace fringe::ocl {
+
+// `aux` false skips the phase and mean outputs (they stay empty), as a scan needs only the
+// coordinate, modulation and reason.
+void psp(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
+         const io::FrameStack &frames, const decode::DecodeParams &p, cv::Mat &coord,
+         cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason, bool aux = true);
+void heterodyne(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
+                const io::FrameStack &frames, const decode::DecodeParams &p, cv::Mat &coord,
+                cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
+void gray(Runtime &rt, const patterns::PatternSet &set, const patterns::GrayBlock &block,
+          const io::FrameStack &frames, const decode::DecodeParams &p, cv::Mat &code,
+          cv::Mat &reason);
+void gray_psp(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
+              const io::FrameStack &frames, const decode::DecodeParams &p, cv::Mat &coord,
+              cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
+
+} // namespace fringe::ocl
