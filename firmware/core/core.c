@@ -258,8 +258,19 @@ bool core_task(void) {
     run_due_timers();
     link_watch();
     run_due_timers();
-    core_evlog_pump(false);
-    core_link_flush();
+    /* Send records while the transport takes them (each flush makes room for more). */
+    bool backlog = false;
+    for (unsigned i = 0;; i++) {
+        uint32_t before = g_core.log_tail, tx_before = g_core.tx_tail;
+        core_evlog_pump(false);
+        core_link_flush();
+        if (g_core.tx_blocked || (g_core.log_tail == before && g_core.tx_tail == tx_before))
+            break;
+        if (i == 8) {
+            backlog = true; /* more on the next call, so the sequencer is not starved */
+            break;
+        }
+    }
     alarm_rearm();
     unsigned dropped = atomic_load_explicit(&g_core.evq.dropped, memory_order_relaxed);
     if (dropped) {
@@ -282,7 +293,7 @@ bool core_task(void) {
     }
     unsigned ev_head = atomic_load_explicit(&g_core.evq.head, memory_order_acquire);
     unsigned ev_tail = atomic_load_explicit(&g_core.evq.tail, memory_order_relaxed);
-    if (ev_head != ev_tail)
+    if (ev_head != ev_tail || backlog)
         return true;
     unsigned rx_head = atomic_load_explicit(&g_core.rxq.head, memory_order_acquire);
     unsigned rx_tail = atomic_load_explicit(&g_core.rxq.tail, memory_order_relaxed);

@@ -69,8 +69,15 @@ void core_evlog_pump(bool force) {
             core_timer_clear(CORE_T_FLUSH);
             break;
         }
-        if (!force && avail < limit) {
-            core_timer_set(CORE_T_FLUSH, g_core.log_oldest + core_us_to_ticks(CORE_FLUSH_US));
+        uint64_t due = g_core.log_oldest + core_us_to_ticks(CORE_FLUSH_US);
+        if (!force && avail < limit && hal_clock_now() < due) {
+            core_timer_set(CORE_T_FLUSH, due);
+            break;
+        }
+        if (core_link_free() < PROTO_MAX_ENCODED_FRAME + CORE_TX_RESERVE) {
+            /* Back-pressure: keep the records (the log absorbs it or counts the loss); sending
+             * resumes when the transport takes bytes again (core_isr_tx_ready). */
+            core_timer_clear(CORE_T_FLUSH);
             break;
         }
         /* One batch: consecutive running indices only (a loss gap starts a new batch). */
@@ -88,11 +95,6 @@ void core_evlog_pump(bool force) {
             PROTO_OK) {
             core_internal_fault((uint16_t)__LINE__);
             return;
-        }
-        if (core_link_free() < PROTO_MAX_ENCODED_FRAME + CORE_TX_RESERVE) {
-            /* Back-pressure: keep the records; the log absorbs it or counts the loss. */
-            core_timer_set(CORE_T_FLUSH, hal_clock_now() + core_us_to_ticks(CORE_FLUSH_US));
-            break;
         }
         if (!core_link_send(PROTO_MSG_EVENT, g_core.unsolicited_seq++, PROTO_FLAG_UNSOLICITED,
                             payload, n))

@@ -351,3 +351,58 @@ size_t fake_pulses_on(hal_line_t line, fake_pulse_t *out, size_t cap) {
             out[n++] = fake.pulses[i];
     return n;
 }
+
+void fake_collect(fake_rx_t *rx) {
+    fake_frame_t f;
+    while (fake_next_frame(&f)) {
+        if (f.h.flags & PROTO_FLAG_RESPONSE) {
+            rx->responses++;
+            continue;
+        }
+        switch (f.h.type) {
+            case PROTO_MSG_EVENT: {
+                proto_event_batch_t b;
+                if (proto_event_batch_decode(f.payload, f.len, &b) != PROTO_OK) {
+                    fprintf(stderr, "fake_collect: bad EVENT batch\n");
+                    abort();
+                }
+                rx->batches++;
+                if (b.count > rx->max_batch)
+                    rx->max_batch = b.count;
+                for (uint16_t i = 0; i < b.count && rx->n < FAKE_MAX_EVENTS; i++) {
+                    proto_batch_event(&b, i, &rx->rec[rx->n]);
+                    rx->index[rx->n] = b.first_index + i;
+                    rx->n++;
+                }
+                break;
+            }
+            case PROTO_MSG_EVENT_LOSS: {
+                proto_event_loss_t l;
+                if (proto_event_loss_decode(f.payload, f.len, &l) == PROTO_OK) {
+                    if (rx->loss_msgs == 0)
+                        rx->first_lost = l.first_lost_index;
+                    rx->loss_msgs++;
+                    rx->lost += l.lost;
+                }
+                break;
+            }
+            case PROTO_MSG_SEQ_DONE:
+                rx->done = proto_seq_done_decode(f.payload, f.len, &rx->done_msg) == PROTO_OK;
+                break;
+            case PROTO_MSG_ERROR:
+                if (proto_error_decode(f.payload, f.len, &rx->last_error) == PROTO_OK)
+                    rx->errors++;
+                break;
+            case PROTO_MSG_LOG: {
+                proto_log_t l;
+                if (proto_log_decode(f.payload, f.len, &l) == PROTO_OK) {
+                    rx->logs++;
+                    rx->last_log_code = l.code;
+                }
+                break;
+            }
+            default:
+                break;
+        }
+    }
+}

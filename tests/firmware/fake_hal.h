@@ -97,3 +97,26 @@ proto_status_report_t fake_status(void);
 size_t fake_pulses_on(hal_line_t line, fake_pulse_t *out, size_t cap);
 
 #endif
+
+/* Everything unsolicited the core sent, accumulated by fake_collect(). */
+#define FAKE_MAX_EVENTS 16384
+typedef struct {
+    proto_event_t rec[FAKE_MAX_EVENTS];
+    uint32_t index[FAKE_MAX_EVENTS];
+    size_t n;
+    unsigned batches;
+    uint16_t max_batch;
+    uint64_t lost;
+    unsigned loss_msgs;
+    uint32_t first_lost;
+    bool done;
+    proto_seq_done_t done_msg;
+    unsigned errors;
+    proto_error_t last_error;
+    unsigned logs;
+    uint16_t last_log_code;
+    unsigned responses;
+} fake_rx_t;
+
+/* Parses every frame sent since the last call into `rx`. */
+void fake_collect(fake_rx_t *rx);
