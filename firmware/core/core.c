@@ -254,6 +254,14 @@ bool core_task(void) {
         }
         run_due_timers();
     }
+    unsigned dropped = atomic_load_explicit(&g_core.evq.dropped, memory_order_relaxed);
+    if (dropped) {
+        atomic_fetch_sub_explicit(&g_core.evq.dropped, dropped, memory_order_relaxed);
+        core_send_log(PROTO_LOG_ERROR, PROTO_ERR_OVERRUN, "event queue overflow, events lost",
+                      dropped);
+        if (core_run_active())
+            core_run_fault(PROTO_ERR_OVERRUN, 0);
+    }
     core_link_poll_rx();
     run_due_timers();
     link_watch();
@@ -272,14 +280,6 @@ bool core_task(void) {
         }
     }
     alarm_rearm();
-    unsigned dropped = atomic_load_explicit(&g_core.evq.dropped, memory_order_relaxed);
-    if (dropped) {
-        atomic_fetch_sub_explicit(&g_core.evq.dropped, dropped, memory_order_relaxed);
-        core_send_log(PROTO_LOG_ERROR, PROTO_ERR_OVERRUN, "event queue overflow, events lost",
-                      dropped);
-        if (core_run_active())
-            core_run_fault(PROTO_ERR_OVERRUN, 0);
-    }
     if (g_core.reset_requested || g_core.bootloader_requested) {
         core_link_flush();
         bool boot = g_core.bootloader_requested;
