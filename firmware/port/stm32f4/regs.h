@@ -61,7 +61,7 @@
 #define RCC_CFGR_SW_HSE 0x1u
 #define RCC_CFGR_SW_PLL 0x2u
 #define RCC_CFGR_SWS_SHIFT 2u
-#define RCC_CFGR_HPRE_SHIFT 4u  /* [7:4]   AHB prescaler, 0 = /1 */
+#define RCC_CFGR_HPRE_SHIFT 4u   /* [7:4]   AHB prescaler, 0 = /1 */
 #define RCC_CFGR_PPRE1_SHIFT 10u /* [12:10] APB1 prescaler, 5 = /4 */
 #define RCC_CFGR_PPRE2_SHIFT 13u /* [15:13] APB2 prescaler, 4 = /2 */
 #define RCC_CFGR_PPRE_DIV2 0x4u
