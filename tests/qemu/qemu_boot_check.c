@@ -149,8 +149,13 @@ int main(int argc, char **argv) {
     }
     proto_decoder_init(&dec, dec_buf, sizeof dec_buf);
 
+    /* QEMU's USART drops bytes until the firmware has enabled it: retry for a few seconds. */
     proto_info_t info;
-    int r = hello(&info);
+    int saved = timeout_ms, r = -1;
+    timeout_ms = 500;
+    for (int attempt = 0; attempt < 20 && r == -1; attempt++)
+        r = hello(&info);
+    timeout_ms = saved;
     CHECK(r == 0, "HELLO: %s", r == -1 ? "no INFO response" : "INFO does not decode");
     if (r == 0) {
         printf("INFO: board '%s' fw %u.%u.%u build %08x caps 0x%04x timer %u Hz reset %u\n",
@@ -193,11 +198,19 @@ int main(int argc, char **argv) {
     nanosleep(&ts, NULL);
     proto_decoder_reset(&dec);
     r = -1;
-    for (int attempt = 0; attempt < 5 && r != 0; attempt++)
+    timeout_ms = 500;
+    for (int attempt = 0; attempt < 20 && r != 0; attempt++)
         r = hello(&info);
+    timeout_ms = saved;
     CHECK(r == 0, "no INFO after REBOOT_BOOT: the board did not come back");
-    if (r == 0)
+    if (r == 0) {
         printf("after reboot: reset cause %u\n", (unsigned)info.reset_cause);
+        /* A real restart begins a new timebase. */
+        uint64_t t2 = 0;
+        CHECK(ping(0x9ABC, &t2) == 0, "PING after reboot: no PONG");
+        CHECK(t2 < t1, "device time %llu after reboot is not below %llu: no restart happened",
+              (unsigned long long)t2, (unsigned long long)t1);
+    }
     close(fd);
     if (failures) {
         fprintf(stderr, "qemu_boot_check: %d check(s) failed\n", failures);

@@ -22,8 +22,13 @@ $(QEMU_ELF): $(QEMU_OBJS) $(STM32_LD) $(FW_CORE_ARM_LIB) $(COMMON_ARM_LIB)
 	  -o $@ $(QEMU_OBJS) $(STM32_LIBS)
 	$(ARM_SIZE) $@ | tee $(QEMU_OUT)/size.txt
 
+QEMU_BOOT_CHECK := $(BUILD)/tests/qemu/qemu_boot_check
+$(QEMU_BOOT_CHECK): tests/qemu/qemu_boot_check.c $(COMMON_HOST_LIB)
+	@mkdir -p $(@D)
+	$(CC) -std=gnu11 -Wall -Wextra -Werror -g -O1 -Icommon/include -o $@ $< $(COMMON_HOST_LIB)
+
 FIRMWARE_TARGETS += $(QEMU_ELF)
-TEST_DEPS        += $(QEMU_ELF)
+TEST_DEPS        += $(QEMU_ELF) $(QEMU_BOOT_CHECK)
 TEST_BINS        += tests/qemu/run_qemu_conformance.sh
 
 -include $(QEMU_OBJS:.o=.d)
