@@ -20,7 +20,8 @@ typedef enum {
     EV_LINE = 1, /* output line change from the pulse hardware */
     EV_INPUT,    /* input line change from a simulated peripheral */
     EV_ALARM,
-    EV_RX, /* delayed received bytes */
+    EV_RX,      /* delayed received bytes */
+    EV_TXREADY, /* the simulated link has bandwidth again */
 } ev_kind_t;
 
 typedef struct {
@@ -64,6 +65,7 @@ static uint64_t cam_rise, strobes;
 static uint8_t cam_pattern;
 static bool cam_mixed;
 static uint64_t rng_state;
+static bool tx_wait; /* an EV_TXREADY is queued */
 
 /* ---- heap ---- */
 
@@ -336,6 +338,10 @@ unsigned sim_run_due(void) {
             case EV_RX:
                 core_isr_rx(rx_data[ev.rx], rx_len[ev.rx]);
                 break;
+            case EV_TXREADY:
+                tx_wait = false;
+                core_isr_tx_ready();
+                break;
             default:
                 break;
         }
@@ -484,16 +490,60 @@ void hal_gpio_all_idle(void) {
     capture_on[HAL_LINE_CAM_STROBE] = false;
 }
 
+/* Token bucket of the simulated link bandwidth (--link-bytes-per-s). */
+#define LINK_BUCKET_BYTES 2048u
+static uint64_t bucket_tick;
+static uint64_t bucket;
+static bool bucket_init;
+
+static size_t link_budget(size_t len) {
+    if (!sim_opt.link_bytes_per_s)
+        return len;
+    uint64_t now = sim_now();
+    if (!bucket_init) {
+        bucket_init = true;
+        bucket_tick = now;
+        bucket = LINK_BUCKET_BYTES;
+    }
+    uint64_t add = (now - bucket_tick) * sim_opt.link_bytes_per_s / sim_opt.tick_hz;
+    if (add) {
+        bucket_tick += add * sim_opt.tick_hz / sim_opt.link_bytes_per_s;
+        bucket = bucket + add > LINK_BUCKET_BYTES ? LINK_BUCKET_BYTES : bucket + add;
+    }
+    size_t n = len < bucket ? len : (size_t)bucket;
+    bucket -= n;
+    if (n < len && !tx_wait) {
+        /* Wake the core when 256 bytes (or what it wants) fit again. */
+        uint64_t want = len - n < 256u ? len - n : 256u;
+        sim_ev_t ev = {.tick = now + (want * sim_opt.tick_hz + sim_opt.link_bytes_per_s - 1) /
+                                         sim_opt.link_bytes_per_s,
+                       .kind = EV_TXREADY};
+        heap_push(ev);
+        tx_wait = true;
+    }
+    return n;
+}
+
+static size_t transport_out(const uint8_t *data, size_t len) {
+    size_t n = link_budget(len);
+    if (n == 0)
+        return 0;
+    size_t done = sim_transport_out(data, n);
+    if (done < n && sim_opt.link_bytes_per_s)
+        bucket += n - done; /* not sent: not spent */
+    return done;
+}
+
 size_t hal_transport_write(const uint8_t *data, size_t len) {
     static uint8_t copy[4096];
     if (!sim_opt.corrupt_tx_every)
-        return sim_transport_out(data, len);
+        return transport_out(data, len);
     size_t n = len < sizeof copy ? len : sizeof copy;
     memcpy(copy, data, n);
     for (size_t i = 0; i < n; i++)
         if (++tx_count % sim_opt.corrupt_tx_every == 0)
             copy[i] ^= 0x01u;
-    size_t done = sim_transport_out(copy, n);
+    size_t done = transport_out(copy, n);
     tx_count -= (n - done); /* bytes not taken are offered again */
     return done;
 }

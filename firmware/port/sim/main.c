@@ -69,6 +69,8 @@ static void usage(FILE *out) {
             "  --link-delay-us N       deliver received bytes N us late\n"
             "  --corrupt-rx-every N    flip a bit in every Nth received byte\n"
             "  --corrupt-tx-every N    flip a bit in every Nth transmitted byte\n"
+            "  --link-bytes-per-s N    link bandwidth (default: as fast as the host reads);\n"
+            "                          a slow link makes the event log overflow (EVENT_LOSS)\n"
             "  --stall-at-ms T         at time T the core stops running ...\n"
             "  --stall-ms D            ... for D ms (the watchdog resets it when D > 500)\n"
             "other:\n"
@@ -243,8 +245,12 @@ static void watchdog_check(void) {
 /* Runs the core until it is idle. Returns false when it should stop (bootloader entry). */
 static bool run_core(void) {
     for (unsigned guard = 0; guard < 100000u; guard++) {
-        if (stalled())
+        if (stalled()) {
+            /* The core is frozen; the timers, lines and peripherals go on. */
+            while (sim_run_due())
+                ;
             return true;
+        }
         bool more = core_task();
         if (sim_bootloader_pending) {
             fprintf(stderr, "fringe-trigger-sim: bootloader entry requested: exiting\n");
@@ -283,6 +289,7 @@ int main(int argc, char **argv) {
         O_LDELAY,
         O_CRX,
         O_CTX,
+        O_LBPS,
         O_STALLAT,
         O_STALL,
         O_SETTINGS,
@@ -305,6 +312,7 @@ int main(int argc, char **argv) {
                                          {"link-delay-us", required_argument, 0, O_LDELAY},
                                          {"corrupt-rx-every", required_argument, 0, O_CRX},
                                          {"corrupt-tx-every", required_argument, 0, O_CTX},
+                                         {"link-bytes-per-s", required_argument, 0, O_LBPS},
                                          {"stall-at-ms", required_argument, 0, O_STALLAT},
                                          {"stall-ms", required_argument, 0, O_STALL},
                                          {"settings", required_argument, 0, O_SETTINGS},
@@ -399,6 +407,9 @@ int main(int argc, char **argv) {
                 break;
             case O_CTX:
                 bad = parse_u32("--corrupt-tx-every", optarg, &sim_opt.corrupt_tx_every);
+                break;
+            case O_LBPS:
+                bad = parse_u32("--link-bytes-per-s", optarg, &sim_opt.link_bytes_per_s);
                 break;
             case O_STALLAT:
                 bad = parse_u32("--stall-at-ms", optarg, &stall_at);

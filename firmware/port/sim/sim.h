@@ -30,6 +30,7 @@ typedef struct {
     uint32_t link_delay_us;
     uint32_t corrupt_rx_every;
     uint32_t corrupt_tx_every;
+    uint32_t link_bytes_per_s; /* link bandwidth (0 = as fast as the host reads) */
     /* core stall: from stall_at_ms, for stall_ms, core_task() does not run */
     int64_t stall_at_ms;
     uint32_t stall_ms;

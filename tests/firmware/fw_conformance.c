@@ -1,0 +1,704 @@
+/*
+ * fw_conformance: drives a trigger-controller firmware over a UNIX socket and checks the
+ * protocol end to end: HELLO, configuration, upload and every validation error, START, events
+ * for every step, STOP, busy rules, malformed frames, host-link silence and a client that
+ * disappears mid-sequence. Target agnostic (the sim's socket or a QEMU chardev socket);
+ * scenarios that need the simulator's clock or fault options are skipped on --target qemu.
+ *
+ *   fw_conformance --connect PATH [--target sim|qemu] [--scenario NAME] [--verbose]
+ *
+ * Scenarios: basic (default), strobe-drop, loss, watchdog, slave, corrupt, timing-master,
+ * timing-slave. Each sim-only scenario expects the simulator started with matching options
+ * (see tests/firmware/run_sim_conformance.sh). Exit status 0 when every check passed.
+ */
+#define _GNU_SOURCE
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "fringe/crc32c.h"
+#include "fringe/proto.h"
+#include "fw_client.h"
+#include "fw_scenarios.h"
+
+static fw_client_t cl;
+static const char *sock_path;
+static bool target_sim = true;
+static bool virtual_time;
+static unsigned checks, failures;
+static proto_info_t info;
+static proto_event_t events[70000];
+
+#define CHECK(cond, ...)                                                                           \
+    do {                                                                                           \
+        checks++;                                                                                  \
+        if (!(cond)) {                                                                             \
+            failures++;                                                                            \
+            fprintf(stderr, "FAIL %s:%d: %s: ", __FILE__, __LINE__, #cond);                        \
+            fprintf(stderr, __VA_ARGS__);                                                          \
+            fputc('\n', stderr);                                                                   \
+        }                                                                                          \
+    } while (0)
+
+/* Evaluates `expr` (a request) exactly once. */
+#define CHECK_RESULT(expr, st, det)                                                                \
+    do {                                                                                           \
+        proto_result_t r_ = (expr);                                                                \
+        CHECK(r_.status == (st) && r_.detail == (det), "got status %u (%s) detail %u, want %u/%u", \
+              r_.status, proto_status_str((proto_status_t)r_.status), r_.detail, (unsigned)(st),   \
+              (unsigned)(det));                                                                    \
+    } while (0)
+
+static const uint16_t ALL = PROTO_STEP_SET_INDEX | PROTO_STEP_PROJ_TRIG | PROTO_STEP_CAMERA;
+
+/* Timing of the generic run scenarios: short in virtual time, human-scale in real time. */
+typedef struct {
+    uint32_t settle, dead, exposure, period, window, steps;
+} timing_t;
+
+static timing_t timing(void) {
+    if (virtual_time)
+        return (timing_t){20, 10, 100, 200, 40, 500};
+    return (timing_t){2000, 5000, 3000, 12000, 1500, 20};
+}
+
+static proto_config_t base_config(void) {
+    timing_t t = timing();
+    proto_config_t c = {.polarity = 0,
+                        .min_exposure_us = 10,
+                        .max_exposure_us = 1000000,
+                        .settle_us = t.settle,
+                        .dead_time_us = t.dead,
+                        .strobe_window_us = t.window,
+                        .link_timeout_ms = 0,
+                        .pattern_count = 256,
+                        .trig_pulse_us = 2};
+    return c;
+}
+
+static void configure(const proto_config_t *c) {
+    proto_result_t r = fw_config_set(&cl, c);
+    CHECK_RESULT(r, PROTO_OK, 0);
+}
+
+static void fill_steps(proto_step_t *s, unsigned n, uint16_t flags) {
+    timing_t t = timing();
+    for (unsigned i = 0; i < n; i++)
+        s[i] = (proto_step_t){.pattern = (uint16_t)(i % 256),
+                              .flags = flags,
+                              .exposure_us = t.exposure,
+                              .period_us = t.period};
+}
+
+static int reconnect(void) {
+    fw_close(&cl);
+    if (fw_connect(&cl, sock_path, 5000) != 0)
+        return -1;
+    cl.events = events;
+    cl.events_cap = sizeof events / sizeof events[0];
+    return 0;
+}
+
+static void expect_idle_ok(void) {
+    proto_status_report_t st;
+    proto_result_t r = fw_status(&cl, &st);
+    CHECK_RESULT(r, PROTO_OK, 0);
+    CHECK(st.state == PROTO_STATE_ARMED || st.state == PROTO_STATE_IDLE, "state %u", st.state);
+}
+
+/* ---------------------------------------------------------------- basic ---- */
+
+static void sc_hello(void) {
+    proto_result_t r = fw_hello(&cl, &info);
+    CHECK_RESULT(r, PROTO_OK, 0);
+    CHECK(info.proto_version == PROTO_VERSION, "version %u", info.proto_version);
+    CHECK(info.max_steps >= 4096, "max_steps %u", info.max_steps);
+    CHECK(info.timer_hz >= 1000000u, "timer_hz %u", info.timer_hz);
+    CHECK((info.capabilities & (PROTO_CAP_MASTER | PROTO_CAP_SLAVE)) ==
+              (PROTO_CAP_MASTER | PROTO_CAP_SLAVE),
+          "capabilities 0x%x", info.capabilities);
+    virtual_time = (info.capabilities & PROTO_CAP_VIRTUAL_TIME) != 0;
+    /* the response echoes the seq and carries RESPONSE */
+    fw_frame_t f;
+    uint8_t b[2] = {0x00, 0x04};
+    int seq = fw_send(&cl, PROTO_MSG_HELLO, b, 2);
+    int got = 0;
+    for (int i = 0; i < 50 && !got; i++)
+        if (fw_recv(&cl, &f, 2000) == 1 && (f.h.flags & PROTO_FLAG_RESPONSE))
+            got = 1;
+    CHECK(got && f.h.seq == seq && f.h.type == PROTO_MSG_HELLO, "seq %u type %u", f.h.seq,
+          f.h.type);
+}
+
+static void sc_ping(void) {
+    fw_frame_t f;
+    uint64_t last = 0;
+    for (uint32_t i = 0; i < 3; i++) {
+        uint8_t b[PROTO_PING_SIZE];
+        size_t n = 0;
+        proto_ping_t p = {.token = 0xA5A50000u + i};
+        proto_ping_encode(&p, b, sizeof b, &n);
+        int r = fw_request(&cl, PROTO_MSG_PING, b, n, &f, 3000);
+        proto_pong_t pong;
+        CHECK(r == 1 && proto_pong_decode(f.payload, f.len, &pong) == PROTO_OK, "no PONG");
+        if (r == 1) {
+            CHECK(pong.token == p.token, "token 0x%x", pong.token);
+            CHECK(pong.device_ticks >= last, "device time went back");
+            last = pong.device_ticks;
+        }
+    }
+}
+
+static void sc_config(void) {
+    proto_config_t c = base_config(), got;
+    c.settle_us += 3;
+    configure(&c);
+    proto_result_t r = fw_config_get(&cl, &got);
+    CHECK_RESULT(r, PROTO_OK, 0);
+    CHECK(c.polarity == got.polarity && c.min_exposure_us == got.min_exposure_us &&
+              c.max_exposure_us == got.max_exposure_us && c.settle_us == got.settle_us &&
+              c.dead_time_us == got.dead_time_us && c.strobe_window_us == got.strobe_window_us &&
+              c.link_timeout_ms == got.link_timeout_ms && c.pattern_count == got.pattern_count &&
+              c.trig_pulse_us == got.trig_pulse_us,
+          "CONFIG_GET differs from CONFIG_SET");
+    proto_config_t bad = c;
+    bad.max_exposure_us = bad.min_exposure_us - 1;
+    r = fw_config_set(&cl, &bad);
+    CHECK_RESULT(r, PROTO_ERR_CONFIG, 8);
+    uint8_t raw[10] = {0};
+    fw_frame_t f;
+    CHECK(fw_request(&cl, PROTO_MSG_CONFIG_SET, raw, sizeof raw, &f, 3000) == 1, "no answer");
+    r = fw_result(&f);
+    CHECK_RESULT(r, PROTO_ERR_LENGTH, 0);
+    c = base_config();
+    configure(&c);
+}
+
+static void sc_validation(void) {
+    static proto_step_t s[4200];
+    fill_steps(s, 4200, ALL);
+    timing_t t = timing();
+    proto_config_t c = base_config();
+    configure(&c);
+    fw_frame_t f;
+    uint8_t b[PROTO_MAX_PAYLOAD];
+    size_t n = 0;
+    proto_result_t r;
+    /* START before anything */
+    r = fw_simple(&cl, PROTO_MSG_SEQ_BEGIN); /* empty payload: wrong length */
+    CHECK_RESULT(r, PROTO_ERR_LENGTH, 0);
+    r = fw_upload(&cl, s, 0, PROTO_MODE_MASTER, 1, 0);
+    CHECK_RESULT(r, PROTO_ERR_SEQ_EMPTY, 0);
+    r = fw_upload(&cl, s, (uint16_t)(info.max_steps + 1), PROTO_MODE_MASTER, 1, 0);
+    CHECK(r.status == PROTO_ERR_SEQ_TOO_LONG, "too long: status %u", r.status);
+    r = fw_upload(&cl, s, 4096, PROTO_MODE_MASTER, 1, 0);
+    CHECK_RESULT(r, PROTO_OK, 0);
+    /* bad mode */
+    proto_seq_begin_t m = {.step_count = 4, .mode = PROTO_MODE_MASTER, .loop_count = 1};
+    proto_seq_begin_encode(&m, b, sizeof b, &n);
+    b[2] = 9;
+    fw_request(&cl, PROTO_MSG_SEQ_BEGIN, b, n, &f, 3000);
+    r = fw_result(&f);
+    CHECK(r.status == PROTO_ERR_MODE, "mode: status %u", r.status);
+    /* chunks out of order, incomplete commit, CRC mismatch */
+    m.mode = PROTO_MODE_MASTER;
+    m.step_count = 10;
+    proto_seq_begin_encode(&m, b, sizeof b, &n);
+    fw_request(&cl, PROTO_MSG_SEQ_BEGIN, b, n, &f, 3000);
+    CHECK_RESULT(fw_result(&f), PROTO_OK, 0);
+    proto_seq_chunk_encode(2, s + 2, 3, b, sizeof b, &n);
+    fw_request(&cl, PROTO_MSG_SEQ_CHUNK, b, n, &f, 3000);
+    CHECK_RESULT(fw_result(&f), PROTO_ERR_SEQ_CHUNK, 0);
+    proto_seq_chunk_encode(0, s, 4, b, sizeof b, &n);
+    fw_request(&cl, PROTO_MSG_SEQ_CHUNK, b, n, &f, 3000);
+    CHECK_RESULT(fw_result(&f), PROTO_OK, 0);
+    proto_seq_chunk_encode(0, s, 4, b, sizeof b, &n);
+    fw_request(&cl, PROTO_MSG_SEQ_CHUNK, b, n, &f, 3000);
+    CHECK_RESULT(fw_result(&f), PROTO_ERR_SEQ_CHUNK, 4);
+    proto_seq_commit_t cm = {.steps_crc = 0};
+    proto_seq_commit_encode(&cm, b, sizeof b, &n);
+    fw_request(&cl, PROTO_MSG_SEQ_COMMIT, b, n, &f, 3000);
+    CHECK_RESULT(fw_result(&f), PROTO_ERR_SEQ_INCOMPLETE, 4);
+    proto_seq_chunk_encode(4, s + 4, 6, b, sizeof b, &n);
+    fw_request(&cl, PROTO_MSG_SEQ_CHUNK, b, n, &f, 3000);
+    CHECK_RESULT(fw_result(&f), PROTO_OK, 0);
+    cm.steps_crc = 0x12345678u;
+    proto_seq_commit_encode(&cm, b, sizeof b, &n);
+    fw_request(&cl, PROTO_MSG_SEQ_COMMIT, b, n, &f, 3000);
+    CHECK_RESULT(fw_result(&f), PROTO_ERR_SEQ_CRC, 0);
+    r = fw_simple(&cl, PROTO_MSG_START);
+    CHECK_RESULT(r, PROTO_ERR_NOT_READY, 0);
+    /* limits, each naming its step */
+    fill_steps(s, 20, ALL);
+    s[11].exposure_us = c.min_exposure_us - 1;
+    r = fw_upload(&cl, s, 20, PROTO_MODE_MASTER, 1, 0);
+    CHECK_RESULT(r, PROTO_ERR_EXPOSURE, 11);
+    fill_steps(s, 20, ALL);
+    s[13].period_us = t.settle + t.exposure + t.dead - 1;
+    r = fw_upload(&cl, s, 20, PROTO_MODE_MASTER, 1, 0);
+    CHECK_RESULT(r, PROTO_ERR_PERIOD, 13);
+    fill_steps(s, 20, ALL);
+    s[17].pattern = c.pattern_count;
+    r = fw_upload(&cl, s, 20, PROTO_MODE_MASTER, 1, 0);
+    CHECK_RESULT(r, PROTO_ERR_PATTERN, 17);
+    fill_steps(s, 20, ALL);
+    s[5].flags = PROTO_STEP_WAIT_VSYNC;
+    r = fw_upload(&cl, s, 20, PROTO_MODE_MASTER, 1, 1000);
+    CHECK_RESULT(r, PROTO_ERR_STEP_FLAGS, 5);
+}
+
+static void sc_run(void) {
+    timing_t t = timing();
+    static proto_step_t s[1000];
+    fill_steps(s, t.steps, ALL);
+    for (unsigned i = 0; i < t.steps; i++)
+        s[i].exposure_us = t.exposure - (i % 7u);
+    const uint32_t loops = 2;
+    proto_result_t r = fw_upload(&cl, s, (uint16_t)t.steps, PROTO_MODE_MASTER, loops, 0);
+    CHECK_RESULT(r, PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    r = fw_simple(&cl, PROTO_MSG_START);
+    CHECK_RESULT(r, PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 20000) == 1, "no SEQ_DONE");
+    uint64_t want = (uint64_t)t.steps * loops;
+    CHECK(cl.done_msg.reason == PROTO_OK, "reason %u", cl.done_msg.reason);
+    CHECK(cl.done_msg.events == want, "SEQ_DONE events %u, want %llu", cl.done_msg.events,
+          (unsigned long long)want);
+    CHECK(cl.events_n == want, "received %llu records, want %llu", (unsigned long long)cl.events_n,
+          (unsigned long long)want);
+    CHECK(cl.index_gaps == 0 && cl.index_errors == 0 && cl.lost_reported == 0,
+          "gaps %llu errors %llu lost %llu", (unsigned long long)cl.index_gaps,
+          (unsigned long long)cl.index_errors, (unsigned long long)cl.lost_reported);
+    unsigned bad_order = 0, bad_dt = 0, unconfirmed = 0;
+    uint64_t ticks_per_us = info.timer_hz / 1000000u;
+    for (uint64_t i = 0; i < cl.events_n && i < want; i++) {
+        const proto_event_t *e = &events[i];
+        if (e->step != i % t.steps || e->loop != i / t.steps || e->pattern != s[e->step].pattern)
+            bad_order++;
+        if (!(e->flags & PROTO_EVT_STROBE_OK))
+            unconfirmed++;
+        if (i > 0 && !(e->flags & PROTO_EVT_LATE) &&
+            e->timestamp - events[i - 1].timestamp != (uint64_t)t.period * ticks_per_us)
+            bad_dt++;
+    }
+    CHECK(bad_order == 0, "%u records out of order", bad_order);
+    CHECK(bad_dt == 0, "%u trigger intervals differ from the period", bad_dt);
+    if (target_sim)
+        CHECK(unconfirmed == 0 && cl.done_msg.strobe_missing == 0,
+              "%u exposures unconfirmed by the simulated camera", unconfirmed);
+    expect_idle_ok();
+}
+
+static void sc_wait_vsync(void) {
+    /* The simulated projector answers PROJ_TRIG with PROJ_VSYNC (sim only). */
+    timing_t t = timing();
+    static proto_step_t s[64];
+    fill_steps(s, 64, ALL | PROTO_STEP_WAIT_VSYNC);
+    uint32_t delay = virtual_time ? 15 : 2000;
+    for (unsigned i = 0; i < 64; i++)
+        s[i].period_us = t.period + delay + 30;
+    proto_result_t r = fw_upload(&cl, s, 64, PROTO_MODE_MASTER, 1, delay);
+    CHECK_RESULT(r, PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 20000) == 1, "no SEQ_DONE");
+    unsigned vs = 0, ok = 0;
+    for (uint64_t i = 0; i < cl.events_n && i < 64; i++) {
+        vs += (events[i].flags & PROTO_EVT_VSYNC) != 0;
+        ok += (events[i].flags & PROTO_EVT_STROBE_OK) != 0;
+    }
+    CHECK(cl.events_n == 64 && vs == 64 && ok == 64, "records %llu, vsync %u, confirmed %u",
+          (unsigned long long)cl.events_n, vs, ok);
+}
+
+static void sc_busy_and_stop(void) {
+    static proto_step_t s[8];
+    fill_steps(s, 8, ALL);
+    proto_result_t r = fw_upload(&cl, s, 8, PROTO_MODE_MASTER, 0, 0); /* until STOP */
+    CHECK_RESULT(r, PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_ERR_BUSY, 0);
+    uint8_t b[PROTO_SEQ_BEGIN_SIZE];
+    size_t n = 0;
+    proto_seq_begin_t m = {.step_count = 4, .mode = PROTO_MODE_MASTER, .loop_count = 1};
+    proto_seq_begin_encode(&m, b, sizeof b, &n);
+    fw_frame_t f;
+    fw_request(&cl, PROTO_MSG_SEQ_BEGIN, b, n, &f, 3000);
+    CHECK_RESULT(fw_result(&f), PROTO_ERR_BUSY, 0);
+    proto_config_t c = base_config();
+    CHECK_RESULT(fw_config_set(&cl, &c), PROTO_ERR_BUSY, 0);
+    proto_status_report_t st;
+    fw_status(&cl, &st);
+    CHECK(st.state == PROTO_STATE_RUNNING, "state %u while running", st.state);
+    fw_pump(&cl, 100);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_STOP), PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 5000) == 1, "no SEQ_DONE after STOP");
+    CHECK(cl.done_msg.reason == PROTO_OK, "reason %u", cl.done_msg.reason);
+    fw_status(&cl, &st);
+    CHECK(st.state == PROTO_STATE_ARMED, "state %u after STOP", st.state);
+    /* the sequence stays committed: START again, STOP again */
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_STOP), PROTO_OK, 0);
+    fw_wait_done(&cl, 5000);
+}
+
+static void sc_malformed(void) {
+    static uint8_t fr[PROTO_MAX_ENCODED_FRAME + 64];
+    size_t n = 0;
+    proto_header_t h = {.version = PROTO_VERSION, .type = PROTO_MSG_STATUS, .seq = 500};
+    fw_frame_t f;
+    /* bad CRC */
+    fw_reset_collect(&cl);
+    proto_frame_encode(&h, NULL, 0, fr, sizeof fr, &n);
+    fr[2] ^= 0x20;
+    fw_send_raw(&cl, fr, n);
+    fw_pump(&cl, 300);
+    CHECK(cl.errors >= 1 && cl.last_error.status == PROTO_ERR_CRC, "CRC: errors %u status %u",
+          cl.errors, cl.last_error.status);
+    /* too big */
+    fw_reset_collect(&cl);
+    memset(fr, 0x5A, sizeof fr);
+    fw_send_raw(&cl, fr, sizeof fr);
+    uint8_t z = 0;
+    fw_send_raw(&cl, &z, 1);
+    fw_pump(&cl, 300);
+    CHECK(cl.errors >= 1 && cl.last_error.status == PROTO_ERR_TOO_BIG, "too big: status %u",
+          cl.last_error.status);
+    /* truncated */
+    fw_reset_collect(&cl);
+    uint8_t tiny[] = {0x03, 0x01, 0x02, 0x00};
+    fw_send_raw(&cl, tiny, sizeof tiny);
+    fw_pump(&cl, 300);
+    CHECK(cl.errors >= 1 && cl.last_error.status == PROTO_ERR_TRUNCATED, "truncated: %u",
+          cl.last_error.status);
+    /* unsupported version, unknown type, wrong direction: ERROR answers with the seq */
+    h.version = 7;
+    h.seq = 501;
+    fw_send_hdr(&cl, &h, NULL, 0);
+    fw_reset_collect(&cl);
+    fw_pump(&cl, 300);
+    CHECK(cl.last_error.status == PROTO_ERR_VERSION && cl.last_error.ref_seq == 501,
+          "version: status %u ref_seq %u", cl.last_error.status, cl.last_error.ref_seq);
+    h.version = PROTO_VERSION;
+    h.type = 0x6E;
+    h.seq = 502;
+    fw_send_hdr(&cl, &h, NULL, 0);
+    int got = 0;
+    for (int i = 0; i < 20 && !got; i++)
+        if (fw_recv(&cl, &f, 1000) == 1 && f.h.type == PROTO_MSG_ERROR && f.h.seq == 502)
+            got = 1;
+    CHECK(got && fw_result(&f).status == PROTO_ERR_UNKNOWN_TYPE, "unknown type not answered");
+    h.type = PROTO_MSG_EVENT;
+    h.seq = 503;
+    fw_send_hdr(&cl, &h, NULL, 0);
+    got = 0;
+    for (int i = 0; i < 20 && !got; i++)
+        if (fw_recv(&cl, &f, 1000) == 1 && f.h.type == PROTO_MSG_ERROR && f.h.seq == 503)
+            got = 1;
+    CHECK(got && fw_result(&f).status == PROTO_ERR_DIRECTION, "direction not answered");
+    /* and the link still works */
+    CHECK_RESULT(fw_hello(&cl, NULL), PROTO_OK, 0);
+}
+
+static void sc_silence(void) {
+    proto_config_t c = base_config();
+    c.link_timeout_ms = 300;
+    configure(&c);
+    static proto_step_t s[8];
+    fill_steps(s, 8, ALL);
+    CHECK_RESULT(fw_upload(&cl, s, 8, PROTO_MODE_MASTER, 0, 0), PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 10000) == 1, "no SEQ_DONE after link silence");
+    CHECK(cl.done_msg.reason == PROTO_ERR_LINK_TIMEOUT, "reason %u", cl.done_msg.reason);
+    fw_pump(&cl, 100);
+    CHECK(cl.errors >= 1 && cl.last_error.status == PROTO_ERR_LINK_TIMEOUT, "ERROR %u",
+          cl.last_error.status);
+    proto_status_report_t st;
+    fw_status(&cl, &st);
+    CHECK(st.state == PROTO_STATE_FAULT && st.fault == PROTO_ERR_LINK_TIMEOUT, "state %u fault %u",
+          st.state, st.fault);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_ERR_STATE, PROTO_ERR_LINK_TIMEOUT);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_STOP), PROTO_OK, 0);
+    fw_status(&cl, &st);
+    CHECK(st.state == PROTO_STATE_ARMED, "state %u after STOP", st.state);
+    c.link_timeout_ms = 0;
+    configure(&c);
+}
+
+static void sc_disconnect(void) {
+    proto_config_t c = base_config();
+    c.link_timeout_ms = 300;
+    configure(&c);
+    static proto_step_t s[8];
+    fill_steps(s, 8, ALL);
+    CHECK_RESULT(fw_upload(&cl, s, 8, PROTO_MODE_MASTER, 0, 0), PROTO_OK, 0);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    fw_pump(&cl, 50);
+    fw_close(&cl); /* the host vanishes mid-sequence */
+    usleep(800 * 1000);
+    CHECK(reconnect() == 0, "cannot reconnect");
+    fw_pump(&cl, 200);
+    proto_status_report_t st;
+    proto_result_t r = fw_status(&cl, &st);
+    CHECK_RESULT(r, PROTO_OK, 0);
+    CHECK(st.state == PROTO_STATE_FAULT && st.fault == PROTO_ERR_LINK_TIMEOUT,
+          "after disconnect: state %u fault %u", st.state, st.fault);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_STOP), PROTO_OK, 0);
+    CHECK_RESULT(fw_hello(&cl, NULL), PROTO_OK, 0);
+    c.link_timeout_ms = 0;
+    configure(&c);
+}
+
+/* ------------------------------------------------------------ sim-only ---- */
+
+static void sc_strobe_drop(void) {
+    /* sim --drop-strobe-every 4 */
+    static proto_step_t s[40];
+    fill_steps(s, 40, ALL);
+    CHECK_RESULT(fw_upload(&cl, s, 40, PROTO_MODE_MASTER, 1, 0), PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 20000) == 1, "no SEQ_DONE");
+    unsigned missing = 0, wrong = 0;
+    for (uint64_t i = 0; i < cl.events_n && i < 40; i++) {
+        bool miss = (events[i].flags & PROTO_EVT_STROBE_MISSING) != 0;
+        missing += miss;
+        if (miss != (i % 4 == 3))
+            wrong++;
+    }
+    CHECK(cl.events_n == 40, "records %llu", (unsigned long long)cl.events_n);
+    CHECK(missing == 10 && wrong == 0, "missing %u, misattributed %u", missing, wrong);
+    CHECK(cl.done_msg.strobe_missing == 10, "SEQ_DONE strobe_missing %u",
+          cl.done_msg.strobe_missing);
+    proto_status_report_t st;
+    fw_status(&cl, &st);
+    CHECK(st.strobe_missing >= 10, "STATUS strobe_missing %u", st.strobe_missing);
+}
+
+static void sc_loss(void) {
+    /* sim --link-bytes-per-s 20000: records outrun the link, the loss is counted */
+    proto_config_t c = base_config();
+    c.settle_us = 10;
+    c.dead_time_us = 10;
+    configure(&c);
+    static proto_step_t s[1];
+    s[0] = (proto_step_t){.pattern = 1, .flags = ALL, .exposure_us = 20, .period_us = 50};
+    CHECK_RESULT(fw_upload(&cl, s, 1, PROTO_MODE_MASTER, 4000, 0), PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 30000) == 1, "no SEQ_DONE");
+    fw_pump(&cl, 1500); /* the rest of the log, at link speed */
+    proto_status_report_t st;
+    fw_status(&cl, &st);
+    CHECK(cl.lost_reported > 0, "nothing lost (is --link-bytes-per-s set?)");
+    CHECK(cl.events_n + cl.lost_reported == 4000, "received %llu + lost %llu != 4000",
+          (unsigned long long)cl.events_n, (unsigned long long)cl.lost_reported);
+    /* Gaps in the running index (inside the stream and after its last record) are the loss. */
+    uint64_t trailing = 4000u - cl.next_index;
+    CHECK(cl.index_gaps + trailing == cl.lost_reported && cl.index_errors == 0,
+          "index gaps %llu + %llu, reported %llu", (unsigned long long)cl.index_gaps,
+          (unsigned long long)trailing, (unsigned long long)cl.lost_reported);
+    CHECK(st.events_lost == cl.lost_reported, "STATUS lost %u", st.events_lost);
+}
+
+static void sc_watchdog(void) {
+    /* sim --stall-at-ms 50 --stall-ms 800: the core stops, the watchdog resets it */
+    static proto_step_t s[4];
+    fill_steps(s, 4, ALL);
+    for (unsigned i = 0; i < 4; i++)
+        s[i].period_us = 1000;
+    CHECK_RESULT(fw_upload(&cl, s, 4, PROTO_MODE_MASTER, 0, 0), PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    fw_frame_t f;
+    uint64_t end = fw_ms() + 10000;
+    while (fw_ms() < end && !(cl.errors && cl.last_error.status == PROTO_ERR_WATCHDOG))
+        if (fw_recv(&cl, &f, 500) < 0)
+            break;
+    CHECK(cl.last_error.status == PROTO_ERR_WATCHDOG, "no ERROR WATCHDOG (last %u)",
+          cl.last_error.status);
+    proto_info_t i2;
+    CHECK_RESULT(fw_hello(&cl, &i2), PROTO_OK, 0);
+    CHECK(i2.reset_cause == PROTO_ERR_WATCHDOG, "INFO reset_cause %u", i2.reset_cause);
+    proto_status_report_t st;
+    fw_status(&cl, &st);
+    CHECK(st.state == PROTO_STATE_FAULT && st.fault == PROTO_ERR_WATCHDOG, "state %u fault %u",
+          st.state, st.fault);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_STOP), PROTO_OK, 0);
+    fw_status(&cl, &st);
+    CHECK(st.state == PROTO_STATE_IDLE, "state %u after STOP", st.state);
+}
+
+static void run_timing_master(void) {
+    proto_config_t c = base_config();
+    c.settle_us = TS_SETTLE_US;
+    c.dead_time_us = TS_DEAD_US;
+    c.trig_pulse_us = TS_TRIG_US;
+    c.strobe_window_us = TS_WINDOW_US;
+    configure(&c);
+    static proto_step_t s[TS_MASTER_STEPS];
+    for (unsigned i = 0; i < TS_MASTER_STEPS; i++) {
+        ts_step_t t = ts_master_step(i);
+        s[i] = (proto_step_t){.pattern = t.pattern,
+                              .flags = ALL,
+                              .exposure_us = t.exposure_us,
+                              .period_us = t.period_us};
+    }
+    CHECK_RESULT(fw_upload(&cl, s, TS_MASTER_STEPS, PROTO_MODE_MASTER, TS_MASTER_LOOPS, 0),
+                 PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 20000) == 1, "no SEQ_DONE");
+    CHECK(cl.events_n == TS_MASTER_STEPS * TS_MASTER_LOOPS, "records %llu",
+          (unsigned long long)cl.events_n);
+}
+
+static void run_timing_slave(void) {
+    proto_config_t c = base_config();
+    c.settle_us = TS_SETTLE_US;
+    c.dead_time_us = TS_DEAD_US;
+    c.trig_pulse_us = TS_TRIG_US;
+    c.strobe_window_us = TS_WINDOW_US;
+    configure(&c);
+    static proto_step_t s[TS_SLAVE_STEPS];
+    for (unsigned i = 0; i < TS_SLAVE_STEPS; i++) {
+        ts_step_t t = ts_slave_step(i);
+        s[i] = (proto_step_t){.pattern = t.pattern,
+                              .flags = PROTO_STEP_SET_INDEX | PROTO_STEP_CAMERA,
+                              .exposure_us = t.exposure_us,
+                              .period_us = t.period_us};
+    }
+    CHECK_RESULT(
+        fw_upload(&cl, s, TS_SLAVE_STEPS, PROTO_MODE_SLAVE, TS_SLAVE_LOOPS, TS_SLAVE_DELAY_US),
+        PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 20000) == 1, "no SEQ_DONE");
+    unsigned vs = 0, ok = 0;
+    for (uint64_t i = 0; i < cl.events_n && i < TS_SLAVE_STEPS * TS_SLAVE_LOOPS; i++) {
+        vs += (events[i].flags & PROTO_EVT_VSYNC) != 0;
+        ok += (events[i].flags & PROTO_EVT_STROBE_OK) != 0;
+    }
+    CHECK(cl.events_n == TS_SLAVE_STEPS * TS_SLAVE_LOOPS, "records %llu",
+          (unsigned long long)cl.events_n);
+    CHECK(vs == cl.events_n && ok == cl.events_n, "vsync %u confirmed %u", vs, ok);
+}
+
+static void sc_corrupt(void) {
+    /* sim --corrupt-rx-every 97: some requests arrive damaged; retries get through */
+    unsigned answered = 0, crc_errors = 0;
+    fw_reset_collect(&cl);
+    for (uint32_t i = 0; i < 60; i++) {
+        uint8_t b[PROTO_PING_SIZE];
+        size_t n = 0;
+        proto_ping_t p = {.token = i};
+        proto_ping_encode(&p, b, sizeof b, &n);
+        for (int attempt = 0; attempt < 8; attempt++) {
+            fw_frame_t f;
+            unsigned before = cl.errors;
+            int r = fw_request(&cl, PROTO_MSG_PING, b, n, &f, 300);
+            crc_errors += cl.errors - before;
+            proto_pong_t pong;
+            if (r == 1 && f.h.type == PROTO_MSG_PING &&
+                proto_pong_decode(f.payload, f.len, &pong) == PROTO_OK && pong.token == i) {
+                answered++;
+                break;
+            }
+        }
+    }
+    CHECK(answered == 60, "%u of 60 pings answered", answered);
+    CHECK(crc_errors > 0 || cl.errors > 0, "no corruption was reported (is it enabled?)");
+}
+
+int main(int argc, char **argv) {
+    const char *scenario = "basic";
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--connect") && i + 1 < argc) {
+            sock_path = argv[++i];
+        } else if (!strcmp(argv[i], "--target") && i + 1 < argc) {
+            const char *t = argv[++i];
+            if (!strcmp(t, "sim"))
+                target_sim = true;
+            else if (!strcmp(t, "qemu"))
+                target_sim = false;
+            else {
+                fprintf(stderr, "fw_conformance: --target: '%s' is not sim or qemu\n", t);
+                return 2;
+            }
+        } else if (!strcmp(argv[i], "--scenario") && i + 1 < argc) {
+            scenario = argv[++i];
+        } else if (!strcmp(argv[i], "--verbose")) {
+            cl.verbose = true;
+        } else {
+            fprintf(stderr,
+                    "usage: fw_conformance --connect PATH [--target sim|qemu] [--scenario NAME] "
+                    "[--verbose]\n"
+                    "scenarios: basic strobe-drop loss watchdog slave corrupt timing-master "
+                    "timing-slave\n");
+            return 2;
+        }
+    }
+    if (!sock_path) {
+        fprintf(stderr, "fw_conformance: --connect PATH is required\n");
+        return 2;
+    }
+    bool verbose = cl.verbose;
+    if (reconnect() != 0)
+        return 1;
+    cl.verbose = verbose;
+    sc_hello();
+    if (failures) {
+        fprintf(stderr, "fw_conformance: HELLO failed, stopping\n");
+        return 1;
+    }
+    bool sim_only = strcmp(scenario, "basic") != 0;
+    if (sim_only && !target_sim) {
+        printf("fw_conformance: scenario %s needs the simulator: skipped on qemu\n", scenario);
+        return 0;
+    }
+    if (sim_only && !virtual_time && strcmp(scenario, "corrupt") != 0) {
+        printf("fw_conformance: scenario %s needs --virtual-time: skipped\n", scenario);
+        return 0;
+    }
+    proto_config_t c = base_config();
+    configure(&c);
+    if (!strcmp(scenario, "basic")) {
+        sc_ping();
+        sc_config();
+        sc_validation();
+        sc_run();
+        if (target_sim)
+            sc_wait_vsync();
+        sc_busy_and_stop();
+        sc_malformed();
+        sc_silence();
+        sc_disconnect();
+    } else if (!strcmp(scenario, "strobe-drop")) {
+        sc_strobe_drop();
+    } else if (!strcmp(scenario, "loss")) {
+        sc_loss();
+    } else if (!strcmp(scenario, "watchdog")) {
+        sc_watchdog();
+    } else if (!strcmp(scenario, "slave")) {
+        run_timing_slave();
+    } else if (!strcmp(scenario, "corrupt")) {
+        sc_corrupt();
+    } else if (!strcmp(scenario, "timing-master")) {
+        run_timing_master();
+    } else if (!strcmp(scenario, "timing-slave")) {
+        run_timing_slave();
+    } else {
+        fprintf(stderr, "fw_conformance: unknown scenario '%s'\n", scenario);
+        return 2;
+    }
+    if (cl.rx_bad)
+        fprintf(stderr, "fw_conformance: %u frames from the device did not decode\n", cl.rx_bad);
+    printf("fw_conformance %s (%s%s): %u checks, %u failed\n", scenario,
+           target_sim ? "sim" : "qemu", virtual_time ? ", virtual time" : "", checks, failures);
+    fw_close(&cl);
+    return failures ? 1 : 0;
+}
