@@ -41,6 +41,82 @@ std::uint64_t splitmix64(std::uint64_t x) {
     return x ^ (x >> 31);
 }
 
+// Subsample positions in [0, 1)^2 for one pixel: multi-jittered (Chiu, Shirley and Wang) and
+// point-symmetric about the pixel centre. Multi-jittered: one sample per cell of an n x n grid
+// and one per row and per column of the n^2 x n^2 fine grid, shuffled per pixel, so edges at
+// any angle (nearly axis-aligned ones included) integrate without the coherent staircase error
+// of a regular grid. Point-symmetric: samples come in pairs p, 1 - p (plus the centre for odd
+// n), so the sample centroid is the pixel centre and a signal linear over the pixel integrates
+// exactly, as on a real sensor. Deterministic per pixel.
+void subsample_offsets(int n, std::uint64_t pixel, std::vector<cv::Point2d> &p) {
+    p.resize(static_cast<size_t>(n * n));
+    if (n == 1) {
+        p[0] = {0.5, 0.5};
+        return;
+    }
+    std::uint64_t state = splitmix64(pixel ^ 0xa0761d6478bd642fULL);
+    auto uniform = [&]() {
+        state = splitmix64(state);
+        return double(state >> 11) * (1.0 / 9007199254740992.0);
+    };
+    // sub[i][j]: fine-grid sub-index of cell (i, j) along one axis; jit[i][j]: jitter in [0, 1).
+    // Along x the sub-indices of column i over j are a permutation; the symmetry asks
+    // sub[n-1-i][n-1-j] = n-1-sub[i][j] and jit[n-1-i][n-1-j] = 1 - jit[i][j].
+    auto axis = [&](std::vector<int> &sub, std::vector<double> &jit) {
+        sub.assign(static_cast<size_t>(n * n), 0);
+        jit.assign(static_cast<size_t>(n * n), 0.5);
+        auto idx = [&](int i, int j) { return static_cast<size_t>(i * n + j); };
+        for (int i = 0; i <= (n - 1) / 2; ++i) {
+            const int mi = n - 1 - i;
+            if (i < mi) {
+                std::vector<int> perm(static_cast<size_t>(n));
+                for (int k = 0; k < n; ++k)
+                    perm[static_cast<size_t>(k)] = k;
+                for (int k = n - 1; k > 0; --k)
+                    std::swap(perm[static_cast<size_t>(k)],
+                              perm[static_cast<size_t>(std::min(int(uniform() * (k + 1)), k))]);
+                for (int j = 0; j < n; ++j) {
+                    const double r = uniform();
+                    sub[idx(i, j)] = perm[static_cast<size_t>(j)];
+                    jit[idx(i, j)] = r;
+                    sub[idx(mi, n - 1 - j)] = n - 1 - perm[static_cast<size_t>(j)];
+                    jit[idx(mi, n - 1 - j)] = 1 - r;
+                }
+            } else {
+                // Middle column (odd n): pairs of values (v, n-1-v) over rows (j, n-1-j).
+                std::vector<int> vals;
+                for (int v = 0; v < i; ++v)
+                    vals.push_back(v);
+                for (int k = int(vals.size()) - 1; k > 0; --k)
+                    std::swap(vals[static_cast<size_t>(k)],
+                              vals[static_cast<size_t>(std::min(int(uniform() * (k + 1)), k))]);
+                for (int j = 0; j < i; ++j) {
+                    int v = vals[static_cast<size_t>(j)];
+                    if (uniform() < 0.5)
+                        v = n - 1 - v;
+                    const double r = uniform();
+                    sub[idx(i, j)] = v;
+                    jit[idx(i, j)] = r;
+                    sub[idx(i, n - 1 - j)] = n - 1 - v;
+                    jit[idx(i, n - 1 - j)] = 1 - r;
+                }
+                sub[idx(i, i)] = i;
+                jit[idx(i, i)] = 0.5;
+            }
+        }
+    };
+    std::vector<int> sx, sy;
+    std::vector<double> jx, jy;
+    axis(sx, jx); // indexed [column i][row j]
+    axis(sy, jy); // indexed [row j][column i]
+    for (int j = 0; j < n; ++j)
+        for (int i = 0; i < n; ++i) {
+            const size_t a = static_cast<size_t>(i * n + j), b = static_cast<size_t>(j * n + i);
+            p[static_cast<size_t>(j * n + i)] = {(i + (sx[a] + jx[a]) / n) / n,
+                                                 (j + (sy[b] + jy[b]) / n) / n};
+        }
+}
+
 bool inside_projector(const geometry::Intrinsics &P, cv::Point2d p) {
     return p.x >= -0.5 && p.y >= -0.5 && p.x <= P.width - 0.5 && p.y <= P.height - 0.5;
 }
@@ -181,6 +257,7 @@ void Renderer::precompute() {
             uchar *lit = truth_.lit.ptr<uchar>(y);
             uchar *uni = truth_.uniform.ptr<uchar>(y);
             float *amb = ambient_.ptr<float>(y);
+            std::vector<cv::Point2d> offsets;
             for (int x = 0; x < W; ++x) {
                 const size_t before = taps.size();
                 const Sample c = shade({double(x), double(y)});
@@ -202,9 +279,12 @@ void Renderer::precompute() {
                 double ambient = 0, tail = 0;
                 const Sample *tail_at = nullptr;
                 Sample first_translucent;
+                subsample_offsets(n, std::uint64_t(y) * std::uint64_t(W) + std::uint64_t(x),
+                                  offsets);
                 for (int j = 0; j < n; ++j) {
                     for (int i = 0; i < n; ++i) {
-                        const cv::Point2d sp(x - 0.5 + (i + 0.5) / n, y - 0.5 + (j + 0.5) / n);
+                        const cv::Point2d o = offsets[static_cast<size_t>(j * n + i)];
+                        const cv::Point2d sp(x - 0.5 + o.x, y - 0.5 + o.y);
                         const Sample s = shade(sp);
                         if (!s.hit) {
                             uniform = false;
