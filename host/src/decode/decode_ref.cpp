@@ -6,6 +6,7 @@
 #include "core/error.hpp"
 #include "decode/phase.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -137,7 +138,8 @@ const char *reason_name(std::uint8_t r) {
                                   "outside_projector",
                                   "no_anchor",
                                   "triangulation",
-                                  "depth_outlier"};
+                                  "depth_outlier",
+                                  "mixed_pixel"};
     return r < kReasonCount ? names[r] : "unknown";
 }
 
@@ -163,9 +165,48 @@ void wrapped_phase_reference(const PhaseLevel &level, const io::FrameStack &fram
     }
 }
 
+std::vector<float> typical_level_ratios(const PatternSet &set, Axis axis,
+                                        const io::FrameStack &frames, const DecodeParams &p) {
+    const auto lv = axis_levels(set, axis);
+    std::vector<float> out(lv.size(), 0.0f);
+    if (lv.size() < 2)
+        return out;
+    const cv::Size sz = frames.size();
+    const float full = static_cast<float>(frames.full_scale());
+    std::vector<std::vector<float>> ratios(lv.size());
+    RowSet rs;
+    const int step = std::max(1, std::min(sz.width, sz.height) / 64);
+    for (int y = step / 2; y < sz.height; y += step) {
+        rs.load(frames, y);
+        for (int x = step / 2; x < sz.width; x += step) {
+            std::vector<LevelEval> e;
+            bool ok = true;
+            for (const auto &c : lv) {
+                e.push_back(eval_level(c, rs, x, full));
+                ok &=
+                    !e.back().sat && e.back().mod > 4 * static_cast<float>(p.min_modulation) * full;
+            }
+            if (!ok)
+                continue;
+            for (size_t i = 1; i < lv.size(); ++i)
+                ratios[i].push_back(e[i].mod / e[i - 1].mod);
+        }
+    }
+    for (size_t i = 1; i < lv.size(); ++i) {
+        auto &r = ratios[i];
+        float med = 1.0f;
+        if (r.size() >= 16) {
+            std::nth_element(r.begin(), r.begin() + static_cast<long>(r.size() / 2), r.end());
+            med = r[r.size() / 2];
+        }
+        out[i] = std::max(static_cast<float>(p.ratio_floor), std::min(med, 1.0f));
+    }
+    return out;
+}
+
 void psp_reference(const PatternSet &set, Axis axis, const io::FrameStack &frames,
-                   const DecodeParams &p, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
-                   cv::Mat &mean, cv::Mat &reason) {
+                   const DecodeParams &p, const std::vector<float> &ratio_min, cv::Mat &coord,
+                   cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason) {
     const auto lv = axis_levels(set, axis);
     if (lv.empty())
         throw Error("psp: no levels for axis " + std::string(patterns::axis_name(axis)));
@@ -176,7 +217,6 @@ void psp_reference(const PatternSet &set, Axis axis, const io::FrameStack &frame
     const float p0 = static_cast<float>(lv[0].level->period);
     const float top_wrap = extent + 0.5f * (p0 - extent); // coarse coordinates above wrap down
     const float tol = static_cast<float>(p.unwrap_tolerance);
-    const float ratio = static_cast<float>(p.min_modulation_ratio);
     RowSet rs;
     for (int y = 0; y < sz.height; ++y) {
         rs.load(frames, y);
@@ -196,7 +236,7 @@ void psp_reference(const PatternSet &set, Axis axis, const io::FrameStack &frame
                 } else {
                     const float t = coarse / per - frac;
                     const float k = std::nearbyint(t);
-                    if (std::fabs(t - k) > tol || e.mod < ratio * prev_mod)
+                    if (std::fabs(t - k) > tol || e.mod < ratio_min[i] * prev_mod)
                         inconsistent = true;
                     coarse = (k + frac) * per;
                 }

@@ -4,6 +4,8 @@
 #include "core/error.hpp"
 #include "ocl/ocl_decode.hpp"
 
+#include <opencv2/imgproc.hpp>
+
 #include <cmath>
 #include <limits>
 
@@ -48,12 +50,16 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
     for (Axis axis : axes_of(set)) {
         cv::Mat coord, mod, phase, mean, reason;
         switch (set.method) {
-            case Method::Psp:
+            case Method::Psp: {
+                auto ratio_min = typical_level_ratios(set, axis, frames, p);
+                for (auto &v : ratio_min)
+                    v *= static_cast<float>(p.min_modulation_ratio);
                 if (rt)
-                    ocl::psp(*rt, set, axis, frames, p, coord, mod, phase, mean, reason);
+                    ocl::psp(*rt, set, axis, frames, p, ratio_min, coord, mod, phase, mean, reason);
                 else
-                    psp_reference(set, axis, frames, p, coord, mod, phase, mean, reason);
+                    psp_reference(set, axis, frames, p, ratio_min, coord, mod, phase, mean, reason);
                 break;
+            }
             case Method::Heterodyne:
                 if (rt)
                     ocl::heterodyne(*rt, set, axis, frames, p, coord, mod, phase, mean, reason);
@@ -115,7 +121,20 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
             first = false;
         }
     }
-    // Drop coordinates of pixels another axis rejected.
+    // Mixed pixels: a pixel partly in shadow or across a depth edge keeps the phase of its lit
+    // part (or a blend of two surfaces) but loses modulation against its neighbours.
+    if (p.edge_modulation_ratio > 0 && !res.modulation.empty()) {
+        cv::Mat peak;
+        cv::dilate(res.modulation, peak, cv::Mat::ones(3, 3, CV_8U));
+        const float k = static_cast<float>(p.edge_modulation_ratio);
+        for (int y = 0; y < sz.height; ++y)
+            for (int x = 0; x < sz.width; ++x) {
+                auto &r = res.reason.at<unsigned char>(y, x);
+                if (r == kValid && res.modulation.at<float>(y, x) < k * peak.at<float>(y, x))
+                    r = kMixedPixel;
+            }
+    }
+    // Drop coordinates of pixels another axis (or the edge test) rejected.
     const float nan = std::numeric_limits<float>::quiet_NaN();
     for (cv::Mat *m : {&res.proj_x, &res.proj_y}) {
         if (m->empty())

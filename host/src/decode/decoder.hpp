@@ -10,6 +10,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace fringe::decode {
 
@@ -25,7 +26,9 @@ enum Reason : std::uint8_t {
     kNoAnchor = 7,           // FTP: region without an absolute phase reference
     kTriangulation = 8,      // no point in front of both devices
     kDepthOutlier = 9,       // depth far from all its neighbours (mixed pixel at an edge)
-    kReasonCount = 10
+    kMixedPixel = 10,        // modulation well below a neighbour's: the pixel straddles a shadow
+                             // or depth edge, so its phase mixes two surfaces
+    kReasonCount = 11
 };
 const char *reason_name(std::uint8_t r);
 
@@ -34,15 +37,22 @@ struct DecodeParams {
     double shadow_level = 0.03;    // brightest sample (A + B, or white) below this: shadow
     double min_modulation = 0.015; // B of the finest level (or white - black) below this
     double unwrap_tolerance = 0.2; // max disagreement between levels, in cycles of the finer one
-    double min_modulation_ratio = 0.5; // B(finer) / B(coarser) below this: mixed pixel
-    double gray_ambiguity = 0.15;      // |I - I_inv| below this x (white - black): undecidable bit
-    double ftp_band = 0.5;             // FTP band-pass radius, fraction of the carrier frequency
-    double ftp_max_step = 1.2;         // FTP unwrapping: largest wrapped phase step between
-                                       // neighbours that joins them (radians)
-    int ftp_direction = 1;             // +1 when the projector column grows with the camera column
-                                       // (decode() sets it from the calibration), else -1
-    double outlier_mm = 1.0;           // depth filter: further than this from every 8-neighbour
-                                       // (and neighbours exist) rejects the point
+    double min_modulation_ratio = 0.85; // psp: B(finer) / B(coarser) below this x its typical
+                                        // value over the image (the optics' contrast transfer
+                                        // between the two periods): two surfaces mixed
+    double ratio_floor = 0.3;           // the typical ratio is never taken below this
+    double gray_ambiguity = 0.15;       // |I - I_inv| below this x (white - black): undecidable bit
+    double ftp_band = 0.5;              // FTP band-pass radius, fraction of the carrier frequency
+    double ftp_max_step = 1.2;          // FTP unwrapping: largest wrapped phase step between
+                                        // neighbours that joins them (radians)
+    double ftp_max_curvature = 0.3;     // FTP: wrapped second differences (x plus y) above this
+                                        // reject the pixel (radians)
+    int ftp_direction = 1;              // +1 when the projector column grows with the camera column
+                                        // (decode() sets it from the calibration), else -1
+    double edge_modulation_ratio = 0.5; // B below this x the largest B of the 3x3 neighbourhood:
+                                        // mixed pixel
+    double outlier_mm = 1.0;            // depth filter: further than this from every 8-neighbour
+                                        // (and neighbours exist) rejects the point
 };
 
 struct DecodeResult {
@@ -66,9 +76,16 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
 
 // Temporal phase shifting, hierarchical unwrapping over the levels of one axis (coarse first).
 // Writes coordinate (NaN invalid), finest modulation, wrapped finest phase, mean and reason.
+// `ratio_min`: per level, the smallest accepted B(i) / B(i - 1) (min_modulation_ratio x
+// typical_level_ratios).
 void psp_reference(const patterns::PatternSet &set, patterns::Axis axis,
-                   const io::FrameStack &frames, const DecodeParams &params, cv::Mat &coord,
-                   cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
+                   const io::FrameStack &frames, const DecodeParams &params,
+                   const std::vector<float> &ratio_min, cv::Mat &coord, cv::Mat &modulation,
+                   cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
+// Typical B(level i) / B(level i - 1) of one axis (index 0: 0), the median over a sparse grid of
+// well-lit pixels: the contrast the optics pass from one period to the next.
+std::vector<float> typical_level_ratios(const patterns::PatternSet &set, patterns::Axis axis,
+                                        const io::FrameStack &frames, const DecodeParams &params);
 // Wrapped phase of one level: phase [0, 2pi), modulation B, background A, saturated flag.
 void wrapped_phase_reference(const patterns::PhaseLevel &level, const io::FrameStack &frames,
                              cv::Mat &phase, cv::Mat &modulation, cv::Mat &background,

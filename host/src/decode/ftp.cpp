@@ -14,9 +14,12 @@
 #include "core/error.hpp"
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -97,8 +100,12 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
     modulation.create(sz, CV_32F);
     reason.create(sz, CV_8U);
     coord.create(sz, CV_32F);
-    // Background: the fringe frame low-passed over about a carrier period.
-    cv::GaussianBlur(img, mean, cv::Size(), std::max(1.0, period_cam));
+    // Background per pixel: A = I - B cos(phi) = I - 2 Re(c) (no blur, so it stays sharp at
+    // edges, where the marker test compares the reference frame with it).
+    mean.create(sz, CV_32F);
+    for (int y = 0; y < sz.height; ++y)
+        for (int x = 0; x < sz.width; ++x)
+            mean.at<float>(y, x) = img.at<float>(y, x) - 2 * analytic.at<cv::Vec2f>(y, x)[0];
     const int dir = p.ftp_direction >= 0 ? 1 : -1;
     cv::Mat valid(sz, CV_8U, cv::Scalar(0));
     for (int y = 0; y < sz.height; ++y)
@@ -125,15 +132,34 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
             reason.at<unsigned char>(y, x) = r;
             valid.at<unsigned char>(y, x) = r == kValid ? 255 : 0;
         }
-    // The band-pass smears edges over about half a carrier period: keep away from them.
-    const int erode = std::max(1, static_cast<int>(std::ceil(0.5 * period_cam)));
+    // The band-pass smears edges over about a carrier period: keep away from them.
+    const int erode = std::max(1, static_cast<int>(std::ceil(period_cam)));
     cv::Mat eroded;
+    // The image border counts as an edge too (the DFT wraps around there).
     cv::erode(valid, eroded,
-              cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * erode + 1, 2 * erode + 1)));
+              cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(2 * erode + 1, 2 * erode + 1)),
+              cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(0));
     for (int y = 0; y < sz.height; ++y)
         for (int x = 0; x < sz.width; ++x)
             if (valid.at<unsigned char>(y, x) && !eroded.at<unsigned char>(y, x))
                 reason.at<unsigned char>(y, x) = kLowModulation;
+
+    // Phase curvature: the wrapped second difference along x and y. The carrier phase is smooth on
+    // a surface; near edges, shadows and spectral leakage it is not, and such pixels would
+    // mislead the unwrapping.
+    for (int y = 1; y + 1 < sz.height; ++y)
+        for (int x = 1; x + 1 < sz.width; ++x) {
+            auto &r = reason.at<unsigned char>(y, x);
+            if (r != kValid)
+                continue;
+            const float *row = phase.ptr<float>(y);
+            const double cx =
+                wrap_pm_pi(wrap_pm_pi(row[x + 1] - row[x]) - wrap_pm_pi(row[x] - row[x - 1]));
+            const double cy = wrap_pm_pi(wrap_pm_pi(phase.at<float>(y + 1, x) - row[x]) -
+                                         wrap_pm_pi(row[x] - phase.at<float>(y - 1, x)));
+            if (std::fabs(cx) + std::fabs(cy) > p.ftp_max_curvature)
+                r = kUnwrapInconsistent;
+        }
 
     // 5. quality-guided unwrapping into regions
     const int n = sz.width * sz.height;
@@ -180,6 +206,7 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
     }
 
     // 6. anchors from the marker stripe: reference brighter than 1.5 x the fringe background.
+    //    (The marker is full white, the reference elsewhere the mean level: a ratio of 2.)
     std::vector<std::map<long, int>> votes(static_cast<size_t>(regions));
     const double per = set.carrier_period;
     for (int i = 0; i < n; ++i) {
@@ -187,11 +214,32 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
         if (id < 0)
             continue;
         const int y = i / sz.width, x = i % sz.width;
-        if (ref.at<float>(y, x) > 1.5f * mean.at<float>(y, x)) {
+        // The stripe spans phases -pi/2..pi/2 around a column of phase 0: a bright pixel with
+        // another phase is a false detection (a background error near an edge).
+        const float w =
+            ph[i] > static_cast<float>(kPi) ? ph[i] - static_cast<float>(2 * kPi) : ph[i];
+        if (ref.at<float>(y, x) > 1.5f * mean.at<float>(y, x) && std::fabs(w) < 0.6 * kPi) {
             const long k =
                 std::lround(set.marker_center / per - un[static_cast<size_t>(i)] / (2 * kPi));
             votes[static_cast<size_t>(id)][k]++;
         }
+    }
+    if (std::getenv("FRINGE_FTP_DEBUG")) {
+        cv::Mat mk(sz, CV_8U, cv::Scalar(0)), uw(sz, CV_8U, cv::Scalar(0));
+        for (int i = 0; i < n; ++i) {
+            const int y = i / sz.width, x = i % sz.width;
+            if (region[static_cast<size_t>(i)] >= 0) {
+                uw.at<unsigned char>(y, x) = static_cast<unsigned char>(
+                    std::fmod(un[static_cast<size_t>(i)] / (2 * kPi) * 4, 255.0));
+                if (ref.at<float>(y, x) > 1.5f * mean.at<float>(y, x))
+                    mk.at<unsigned char>(y, x) = 255;
+            }
+        }
+        cv::imwrite("/tmp/dbg/marker.png", mk);
+        cv::imwrite("/tmp/dbg/unwrapped.png", uw);
+        cv::Mat a8;
+        mean.convertTo(a8, CV_8U);
+        cv::imwrite("/tmp/dbg/mean.png", a8);
     }
     std::vector<long> offset(static_cast<size_t>(regions), 0);
     std::vector<bool> anchored(static_cast<size_t>(regions), false);
@@ -205,7 +253,13 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
                 best_k = kv.first;
             }
         }
-        if (top >= 5 && top >= 0.8 * total) {
+        if (std::getenv("FRINGE_FTP_DEBUG") && total > 0) {
+            std::fprintf(stderr, "region %d:", id);
+            for (const auto &kv : votes[static_cast<size_t>(id)])
+                std::fprintf(stderr, " k%ld=%d", kv.first, kv.second);
+            std::fprintf(stderr, "\n");
+        }
+        if (top >= 20 && top >= 0.6 * total) {
             anchored[static_cast<size_t>(id)] = true;
             offset[static_cast<size_t>(id)] = best_k;
         }

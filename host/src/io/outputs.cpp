@@ -130,12 +130,13 @@ void write_reason_png(const std::string &path, const cv::Mat &reason) {
         {128, 128, 0},   // 7 no phase anchor: teal
         {0, 255, 0},     // 8 triangulation failed: green
         {128, 0, 128},   // 9 depth outlier: purple
+        {0, 0, 128},     // 10 mixed pixel: dark red
     };
     cv::Mat out(reason.size(), CV_8UC3);
     for (int y = 0; y < reason.rows; ++y)
         for (int x = 0; x < reason.cols; ++x) {
             const unsigned r = reason.at<unsigned char>(y, x);
-            out.at<cv::Vec3b>(y, x) = r < 10 ? kColours[r] : cv::Vec3b(128, 128, 128);
+            out.at<cv::Vec3b>(y, x) = r < 11 ? kColours[r] : cv::Vec3b(128, 128, 128);
         }
     if (!cv::imwrite(path, out))
         throw Error(path + ": cannot write the reason picture");

@@ -85,17 +85,19 @@ inline uchar signal_reason(int sat, float a, float b, float full, float shadow, 
 }
 
 // Temporal phase shifting with hierarchical unwrapping (levels coarse to fine).
-// prm: full, extent, top_wrap, tol, ratio, shadow, minmod.
+// prm: full, extent, top_wrap, tol, (unused), shadow, minmod; ratio_min: per level, the
+// smallest accepted B(l) / B(l - 1).
 __kernel void psp_decode(__global const uchar *fr, int is16, int npix, int nlev,
                          __global const int4 *levels, __global const float *periods,
                          __global const float *coef, __global const float *prm,
                          __global float *coord, __global float *modulation, __global float *phase,
-                         __global float *mean, __global uchar *reason) {
+                         __global float *mean, __global uchar *reason,
+                         __global const float *ratio_min) {
     const int gi = get_global_id(0);
     if (gi >= npix)
         return;
     const size_t i = (size_t)gi;
-    const float full = prm[0], extent = prm[1], top_wrap = prm[2], tol = prm[3], ratio = prm[4];
+    const float full = prm[0], extent = prm[1], top_wrap = prm[2], tol = prm[3];
     int sat = 0, inconsistent = 0;
     float x = 0.0f, prev_mod = 0.0f;
     level_eval e;
@@ -111,7 +113,7 @@ __kernel void psp_decode(__global const uchar *fr, int is16, int npix, int nlev,
         } else {
             const float t = x / per - frac;
             const float k = rint(t);
-            if (fabs(t - k) > tol || e.mod < ratio * prev_mod)
+            if (fabs(t - k) > tol || e.mod < ratio_min[l] * prev_mod)
                 inconsistent = 1;
             x = (k + frac) * per;
         }

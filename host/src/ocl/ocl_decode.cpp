@@ -160,8 +160,8 @@ void sync_outputs(Runtime &rt, PhaseOutputs &o, cv::Mat &coord, cv::Mat &mod, cv
 } // namespace
 
 void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &frames,
-         const decode::DecodeParams &p, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
-         cv::Mat &mean, cv::Mat &reason, bool aux) {
+         const decode::DecodeParams &p, const std::vector<float> &ratio_min, cv::Mat &coord,
+         cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason, bool aux) {
     const auto lv = axis_levels(set, axis);
     if (lv.empty())
         throw Error("psp: no levels for this axis");
@@ -170,14 +170,14 @@ void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &fr
     const LevelTables t = level_tables(lv);
     const float extent = static_cast<float>(extent_of(set, axis));
     const float p0 = t.periods[0];
-    const std::vector<float> prm = {static_cast<float>(frames.full_scale()),
-                                    extent,
-                                    extent + 0.5f * (p0 - extent),
-                                    static_cast<float>(p.unwrap_tolerance),
-                                    static_cast<float>(p.min_modulation_ratio),
-                                    static_cast<float>(p.shadow_level),
-                                    static_cast<float>(p.min_modulation)};
-    Buffer blev, bper, bcoef, bprm;
+    const std::vector<float> prm = {
+        static_cast<float>(frames.full_scale()), extent, extent + 0.5f * (p0 - extent),
+        static_cast<float>(p.unwrap_tolerance),  0.0f,   static_cast<float>(p.shadow_level),
+        static_cast<float>(p.min_modulation)};
+    if (ratio_min.size() != lv.size())
+        throw Error("psp: one modulation ratio per level expected");
+    Buffer blev, bper, bcoef, bprm, bratio;
+    make_input(rt, bratio, ratio_min.data(), ratio_min.size() * sizeof(float));
     make_input(rt, blev, t.levels.data(), t.levels.size() * sizeof(cl_int4));
     make_input(rt, bper, t.periods.data(), t.periods.size() * sizeof(float));
     make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
@@ -198,6 +198,7 @@ void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &fr
     arg_mem(k, 10, o.phase);
     arg_mem(k, 11, o.mean);
     arg_mem(k, 12, o.reason);
+    arg_mem(k, 13, bratio);
     launch(rt, k, fb.npix);
     sync_outputs(rt, o, coord, modulation, phase, mean, reason);
     check(clFinish(rt.queue()), "clFinish");
