@@ -142,6 +142,7 @@ void core_init(void) {
     core_rxq_init(&g_core.rxq);
     g_core.hz = hal_clock_hz();
     g_core.lead = hal_timer_min_lead();
+    g_core.notice = g_core.lead + g_core.lead / 2u;
     g_core.state = PROTO_STATE_IDLE;
     g_core.host_max_payload = PROTO_MAX_PAYLOAD;
     core_link_init();
@@ -252,8 +253,10 @@ bool core_task(void) {
                 core_internal_fault((uint16_t)__LINE__);
                 break;
         }
-        run_due_timers();
     }
+    /* Timers after the queued edges: an edge carries its own capture tick, so a strobe that
+     * came inside its window is credited even when the core runs late. */
+    run_due_timers();
     unsigned dropped = atomic_load_explicit(&g_core.evq.dropped, memory_order_relaxed);
     if (dropped) {
         atomic_fetch_sub_explicit(&g_core.evq.dropped, dropped, memory_order_relaxed);

@@ -50,8 +50,9 @@ typedef struct {
 typedef struct {
     /* configuration (persisted through hal_nv) */
     proto_config_t cfg;
-    uint32_t hz;   /* hal_clock_hz() */
-    uint32_t lead; /* hal_timer_min_lead() */
+    uint32_t hz;     /* hal_clock_hz() */
+    uint32_t lead;   /* hal_timer_min_lead() */
+    uint32_t notice; /* how far ahead the core acts: lead plus half a lead of reaction slack */
 
     /* sequence store and upload */
     proto_step_t steps[CORE_MAX_STEPS];

@@ -21,11 +21,27 @@ bool core_run_active(void) {
     return g_core.state == PROTO_STATE_RUNNING || g_core.state == PROTO_STATE_STOPPING;
 }
 
-static void schedule_pulse(hal_line_t line, uint64_t start, uint64_t width) {
-    hal_status_t st = hal_pulse_schedule(line, start, (uint32_t)width);
-    /* Start times are checked against the lead before this call: any refusal is a core bug. */
-    if (st != HAL_OK)
-        core_internal_fault((uint16_t)(0x8000u | ((unsigned)line << 8) | (unsigned)st));
+/* Places one hardware pulse. With `may_shift`, a start the timer can no longer honour (the core
+ * was preempted) moves to the earliest exact start and the record is marked LATE; otherwise
+ * a late start means the step cannot keep its timing: the run stops with OVERRUN. */
+static bool place_pulse(hal_line_t line, uint64_t *start, uint64_t width, bool may_shift,
+                        uint16_t *flags) {
+    for (unsigned attempt = 0; attempt < 4; attempt++) {
+        hal_status_t st = hal_pulse_schedule(line, *start, (uint32_t)width);
+        if (st == HAL_OK)
+            return true;
+        if (st != HAL_ERR_LATE) {
+            /* Busy or refused: the core scheduled overlapping pulses, a core bug. */
+            core_internal_fault((uint16_t)(0x8000u | ((unsigned)line << 8) | (unsigned)st));
+            return false;
+        }
+        if (!may_shift)
+            break;
+        *start = hal_clock_now() + g_core.notice;
+        *flags |= PROTO_EVT_LATE;
+    }
+    core_run_fault(PROTO_ERR_OVERRUN, (uint16_t)line);
+    return false;
 }
 
 static void note_output_end(uint64_t end) {
@@ -57,9 +73,10 @@ static void strobe_timer_update(void) {
 
 static void maybe_finish(void);
 
-static void expose(uint64_t t, uint32_t exposure_us, proto_event_t *rec) {
+static bool expose(uint64_t t, uint32_t exposure_us, proto_event_t *rec, bool may_shift) {
     uint64_t width = core_us_to_ticks(exposure_us);
-    schedule_pulse(HAL_LINE_CAM_TRIG, t, width);
+    if (!place_pulse(HAL_LINE_CAM_TRIG, &t, width, may_shift, &rec->flags))
+        return false;
     note_output_end(t + width);
     rec->timestamp = t;
     /* A strobe at or after this exposure's start belongs to it, not to an earlier one. */
@@ -72,6 +89,7 @@ static void expose(uint64_t t, uint32_t exposure_us, proto_event_t *rec) {
     p->rec = *rec;
     p->close = t + g_core.window_ticks + 1u;
     strobe_timer_update();
+    return true;
 }
 
 /* Pending exposures and a step still waiting for PROJ_VSYNC are reported as they stand when a
@@ -151,50 +169,67 @@ static void slave_prepare(uint64_t not_before) {
     uint64_t now = hal_clock_now();
     uint64_t t = not_before;
     if (t < now + g_core.lead)
-        t = now + g_core.lead;
+        t = now + g_core.notice;
     if (t < g_core.latch_free)
         t = g_core.latch_free;
     hal_gpio_write_pattern((uint8_t)s->pattern);
-    schedule_pulse(HAL_LINE_PAT_LATCH, t, g_core.trig_ticks);
+    uint16_t ignored = 0;
+    if (!place_pulse(HAL_LINE_PAT_LATCH, &t, g_core.trig_ticks, true, &ignored))
+        return;
     g_core.latch_free = t + g_core.trig_ticks;
     note_output_end(g_core.latch_free);
 }
 
-static void master_step(uint64_t now) {
+static void master_step(void) {
     const proto_step_t *s = &g_core.steps[g_core.cur_step];
+    uint64_t now = hal_clock_now();
     uint16_t flags = 0;
     uint64_t t0 = g_core.t_next;
     if (t0 < now + g_core.lead) {
-        t0 = now + g_core.lead; /* the alarm came late: keep the step's own timing intact */
+        t0 = now + g_core.notice; /* the alarm came late: keep the step's own timing intact */
         flags |= PROTO_EVT_LATE;
     }
+    const bool index = (s->flags & PROTO_STEP_SET_INDEX) != 0;
+    const bool proj = (s->flags & PROTO_STEP_PROJ_TRIG) != 0;
+    const bool cam = (s->flags & PROTO_STEP_CAMERA) != 0;
+    const bool wait = (s->flags & PROTO_STEP_WAIT_VSYNC) != 0;
     proto_event_t rec = make_record(s, flags);
+    /* The first pulse of the step may still move (and the rest with it); the others may not. */
+    bool first = true;
     uint64_t t1 = t0;
-    if (s->flags & PROTO_STEP_SET_INDEX) {
+    if (index) {
         hal_gpio_write_pattern((uint8_t)s->pattern);
-        schedule_pulse(HAL_LINE_PAT_LATCH, t0, g_core.trig_ticks);
+        if (!place_pulse(HAL_LINE_PAT_LATCH, &t0, g_core.trig_ticks, true, &rec.flags))
+            return;
+        first = false;
         note_output_end(t0 + g_core.trig_ticks);
         t1 = t0 + g_core.settle_ticks;
     }
-    if (s->flags & PROTO_STEP_PROJ_TRIG) {
-        schedule_pulse(HAL_LINE_PROJ_TRIG, t1, g_core.trig_ticks);
+    if (proj) {
+        if (!place_pulse(HAL_LINE_PROJ_TRIG, &t1, g_core.trig_ticks, first, &rec.flags))
+            return;
+        if (first)
+            t0 = t1;
+        first = false;
         note_output_end(t1 + g_core.trig_ticks);
     }
     uint64_t period = core_us_to_ticks(s->period_us);
-    if (s->flags & PROTO_STEP_CAMERA) {
-        if (s->flags & PROTO_STEP_WAIT_VSYNC) {
-            g_core.vsync_wait = true;
-            g_core.vsync_from = t0;
-            rec.timestamp = t0;
-            g_core.vsync_rec = rec;
-            g_core.vsync_exposure = s->exposure_us;
-            /* Give up when the exposure could no longer end before the dead time. */
-            uint64_t budget = period - core_us_to_ticks(g_core.cfg.dead_time_us) -
-                              core_us_to_ticks(s->exposure_us) - g_core.delay_ticks;
-            core_timer_set(CORE_T_VSYNC, t0 + budget + 1u);
-        } else {
-            expose(t1, s->exposure_us, &rec);
-        }
+    if (cam && wait) {
+        g_core.vsync_wait = true;
+        g_core.vsync_from = t0;
+        rec.timestamp = t0;
+        g_core.vsync_rec = rec;
+        g_core.vsync_exposure = s->exposure_us;
+        /* Give up when the exposure could no longer end before the dead time. */
+        uint64_t budget = period - core_us_to_ticks(g_core.cfg.dead_time_us) -
+                          core_us_to_ticks(s->exposure_us) - g_core.delay_ticks;
+        core_timer_set(CORE_T_VSYNC, t0 + budget + 1u);
+    } else if (cam) {
+        uint64_t t_cam = t1;
+        if (!expose(t_cam, s->exposure_us, &rec, first))
+            return;
+        if (first)
+            t0 = g_core.pending[g_core.pending_n - 1u].rec.timestamp;
     } else {
         rec.timestamp = t0;
         core_evlog_put(&rec);
@@ -205,7 +240,7 @@ static void master_step(uint64_t now) {
     if (g_core.finishing)
         core_timer_set(CORE_T_STEP, g_core.t_next); /* the run ends with the last period */
     else
-        core_timer_set(CORE_T_STEP, g_core.t_next - g_core.lead);
+        core_timer_set(CORE_T_STEP, g_core.t_next - g_core.notice);
 }
 
 static void slave_vsync(uint64_t tv) {
@@ -223,11 +258,13 @@ static void slave_vsync(uint64_t tv) {
     proto_event_t rec = make_record(s, PROTO_EVT_VSYNC);
     if (s->flags & PROTO_STEP_CAMERA) {
         uint64_t t = tv + g_core.delay_ticks;
-        if (t < now + g_core.lead) {
-            t = now + g_core.lead;
+        if (t < now + g_core.notice) {
+            t = now + g_core.notice;
             rec.flags |= PROTO_EVT_LATE;
         }
-        expose(t, s->exposure_us, &rec);
+        if (!expose(t, s->exposure_us, &rec, true))
+            return;
+        t = g_core.pending[g_core.pending_n - 1u].rec.timestamp;
         g_core.busy_until = t + core_us_to_ticks(s->exposure_us) + g_core.dead_ticks;
     } else {
         rec.timestamp = tv;
@@ -270,7 +307,7 @@ proto_status_t core_run_start(void) {
     hal_capture_enable(HAL_LINE_CAM_STROBE, true);
     if (g_core.mode == PROTO_MODE_SLAVE) {
         hal_capture_enable(HAL_LINE_PROJ_VSYNC, true);
-        slave_prepare(now + g_core.lead);
+        slave_prepare(now + g_core.notice);
     } else {
         bool vsync = false;
         for (uint16_t i = 0; i < g_core.step_count; i++)
@@ -279,8 +316,8 @@ proto_status_t core_run_start(void) {
         if (vsync)
             hal_capture_enable(HAL_LINE_PROJ_VSYNC, true);
         /* First step one lead (plus the lead of this call) ahead, so it starts exactly. */
-        g_core.t_next = now + 2u * (uint64_t)g_core.lead;
-        core_timer_set(CORE_T_STEP, g_core.t_next - g_core.lead);
+        g_core.t_next = now + 2u * (uint64_t)g_core.notice;
+        core_timer_set(CORE_T_STEP, g_core.t_next - g_core.notice);
     }
     return PROTO_OK;
 }
@@ -315,7 +352,7 @@ void core_run_on_timer(core_timer_t t, uint64_t now) {
             g_core.state = PROTO_STATE_STOPPING;
             maybe_finish();
         } else if (g_core.mode == PROTO_MODE_MASTER) {
-            master_step(now);
+            master_step();
         }
     } else if (t == CORE_T_STROBE) {
         while (g_core.pending_n && g_core.pending[0].close <= now)
@@ -359,11 +396,11 @@ void core_run_on_edge(hal_line_t line, bool asserted, uint64_t tick) {
             uint64_t t = tick + g_core.delay_ticks;
             proto_event_t rec = g_core.vsync_rec;
             rec.flags |= PROTO_EVT_VSYNC;
-            if (t < now + g_core.lead) {
-                t = now + g_core.lead;
+            if (t < now + g_core.notice) {
+                t = now + g_core.notice;
                 rec.flags |= PROTO_EVT_LATE;
             }
-            expose(t, g_core.vsync_exposure, &rec);
+            expose(t, g_core.vsync_exposure, &rec, true);
         }
     }
 }

@@ -41,9 +41,9 @@ proto_status_t core_seq_validate(uint16_t *detail) {
         *detail = 8; /* slave_delay_us in SEQ_BEGIN */
         return PROTO_ERR_FIELD;
     }
-    /* Master mode programs the next step's pulses `lead` ticks ahead, while the dead time runs:
-     * the dead time must cover that notice (detail: the dead_time_us field offset). */
-    if (g_core.mode == PROTO_MODE_MASTER && core_us_to_ticks(c->dead_time_us) < g_core.lead) {
+    /* Master mode programs the next step's pulses `notice` ticks ahead, while the dead time
+     * runs: the dead time must cover that notice (detail: the dead_time_us field offset). */
+    if (g_core.mode == PROTO_MODE_MASTER && core_us_to_ticks(c->dead_time_us) < g_core.notice) {
         *detail = 16;
         return PROTO_ERR_CONFIG;
     }
@@ -63,7 +63,7 @@ proto_status_t core_seq_validate(uint16_t *detail) {
         if (s->pattern >= c->pattern_count)
             return PROTO_ERR_PATTERN;
         uint64_t period_ticks = core_us_to_ticks(s->period_us);
-        if (s->period_us < min_period_us(s) || period_ticks < g_core.lead ||
+        if (s->period_us < min_period_us(s) || period_ticks < g_core.notice ||
             period_ticks > 0xFFFFFFFFu)
             return PROTO_ERR_PERIOD;
     }

@@ -33,6 +33,10 @@ typedef struct {
     unsigned pattern_writes;
     unsigned idle_calls;
     uint64_t busy_until[HAL_LINE_COUNT];
+    /* preemption: the next `late_next` pulse requests on `late_line` find the clock 20 ticks
+     * further on and are refused as late */
+    unsigned late_next;
+    hal_line_t late_line;
     uint64_t last_idle_at;
     bool capture[HAL_LINE_COUNT];
     uint32_t polarity;

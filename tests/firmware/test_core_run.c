@@ -257,7 +257,7 @@ static void test_late_alarm_keeps_step_timing(void **state) {
     fake_pulse_t lat[4];
     assert_int_equal(fake_pulses_on(HAL_LINE_PAT_LATCH, lat, 4), 1);
     assert_int_equal(fake_pulses_on(HAL_LINE_CAM_TRIG, pulses, 8), 1);
-    assert_int_equal(lat[0].start, fake.now + fake.lead);
+    assert_int_equal(lat[0].start, fake.now + g_core.notice);
     assert_int_equal(pulses[0].start, lat[0].start + SETTLE);
     fake_run_until(fake.now + 2000);
     assert_int_equal(fake_pulses_on(HAL_LINE_PAT_LATCH, lat, 4), 2);
@@ -266,6 +266,41 @@ static void test_late_alarm_keeps_step_timing(void **state) {
     assert_int_equal(rx.n, 2);
     assert_true(rx.rec[0].flags & PROTO_EVT_LATE);
     assert_false(rx.rec[1].flags & PROTO_EVT_LATE);
+}
+
+static void test_preempted_first_pulse_shifts_step(void **state) {
+    (void)state;
+    steps[0] = step(0, ALL, 100, 300);
+    assert_int_equal(fake_upload(steps, 1, PROTO_MODE_MASTER, 2, 0).status, PROTO_OK);
+    start();
+    fake.late_next = 1;
+    fake.late_line = HAL_LINE_PAT_LATCH;
+    fake_run_until(fake.now + 2000);
+    fake_pulse_t lat[4];
+    assert_int_equal(fake_pulses_on(HAL_LINE_PAT_LATCH, lat, 4), 2);
+    assert_int_equal(fake_pulses_on(HAL_LINE_CAM_TRIG, pulses, 8), 2);
+    assert_int_equal(pulses[0].start, lat[0].start + SETTLE); /* the step moved as a whole */
+    assert_int_equal(lat[1].start, lat[0].start + 300);
+    fake_collect(&rx);
+    assert_int_equal(rx.n, 2);
+    assert_true(rx.rec[0].flags & PROTO_EVT_LATE);
+    assert_int_equal(g_core.state, PROTO_STATE_ARMED);
+}
+
+static void test_preempted_later_pulse_is_overrun(void **state) {
+    (void)state;
+    steps[0] = step(0, ALL, 100, 300);
+    assert_int_equal(fake_upload(steps, 1, PROTO_MODE_MASTER, 2, 0).status, PROTO_OK);
+    start();
+    fake.late_next = 1;
+    fake.late_line = HAL_LINE_CAM_TRIG; /* the latch is placed, then the camera cannot be */
+    unsigned idle = fake.idle_calls;
+    fake_run_until(fake.now + 2000);
+    assert_int_equal(g_core.state, PROTO_STATE_FAULT);
+    assert_int_equal(g_core.fault, PROTO_ERR_OVERRUN);
+    assert_true(fake.idle_calls > idle);
+    fake_collect(&rx);
+    assert_int_equal(rx.last_error.status, PROTO_ERR_OVERRUN);
 }
 
 static void test_batches_and_flush(void **state) {
@@ -380,6 +415,8 @@ int main(void) {
         cmocka_unit_test_setup(test_slave_mode_delay_exact, setup),
         cmocka_unit_test_setup(test_master_wait_vsync, setup),
         cmocka_unit_test_setup(test_late_alarm_keeps_step_timing, setup),
+        cmocka_unit_test_setup(test_preempted_first_pulse_shifts_step, setup),
+        cmocka_unit_test_setup(test_preempted_later_pulse_is_overrun, setup),
         cmocka_unit_test_setup(test_batches_and_flush, setup),
         cmocka_unit_test_setup(test_loss_counted_and_reported, setup),
         cmocka_unit_test_setup(test_fault_blocks_start_until_stop, setup),

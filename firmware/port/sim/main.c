@@ -251,6 +251,9 @@ static bool run_core(void) {
                 ;
             return true;
         }
+        /* Hardware first: every line change and input edge up to now has happened (and been
+         * posted) before the core reads the clock, as on a board where they run in parallel. */
+        unsigned ran = sim_run_due();
         bool more = core_task();
         if (sim_bootloader_pending) {
             fprintf(stderr, "fringe-trigger-sim: bootloader entry requested: exiting\n");
@@ -263,7 +266,7 @@ static bool run_core(void) {
             core_init();
             continue;
         }
-        unsigned ran = sim_run_due();
+        ran += sim_run_due();
         if (!more && ran == 0)
             return true;
     }
