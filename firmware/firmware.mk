@@ -75,14 +75,14 @@ $(BUILD)/tests/firmware-san/test_%_san: tests/firmware/test_%.c $(FW_FAKE_SRCS) 
 
 FW_CONFORMANCE  := $(BUILD)/tests/firmware/fw_conformance
 FW_VCD_CHECK    := $(BUILD)/tests/firmware/fw_vcd_check
-$(FW_CONFORMANCE): tests/firmware/fw_conformance.c $(FW_CLIENT_SRCS) tests/firmware/fw_client.h \
+$(FW_CONFORMANCE): tests/firmware/fw_conformance.c $(FW_CLIENT_SRCS) tests/firmware/fw_client.h tests/firmware/fw_scenarios.h \
                    $(COMMON_HOST_LIB)
 	@mkdir -p $(@D)
 	$(CC) -std=gnu11 -Wall -Wextra -Werror -g -O1 $(FW_INC) -Itests -o $@ $< $(FW_CLIENT_SRCS) \
 	  $(COMMON_HOST_LIB)
-$(FW_VCD_CHECK): tests/firmware/fw_vcd_check.c
+$(FW_VCD_CHECK): tests/firmware/fw_vcd_check.c tests/firmware/fw_scenarios.h
 	@mkdir -p $(@D)
-	$(CC) -std=gnu11 -Wall -Wextra -Werror -g -O1 -o $@ $<
+	$(CC) -std=gnu11 -Wall -Wextra -Werror -g -O1 -Itests/firmware -o $@ $<
 
 FW_TEST_SCRIPTS := $(wildcard tests/firmware/run_sim_*.sh)
 TEST_DEPS += $(FW_TEST_BINS) $(FW_TEST_SAN) $(FW_SIM_BIN) \

@@ -8,8 +8,9 @@
  *   fw_conformance --connect PATH [--target sim|qemu] [--scenario NAME] [--verbose]
  *
  * Scenarios: basic (default), strobe-drop, loss, watchdog, slave, corrupt, timing-master,
- * timing-slave. Each sim-only scenario expects the simulator started with matching options
- * (see tests/firmware/run_sim_conformance.sh). Exit status 0 when every check passed.
+ * timing-master-inverted, timing-slave. Each sim-only scenario expects the simulator started with
+ * matching options (see tests/firmware/run_sim_conformance.sh). Exit status 0 when every check
+ * passed.
  */
 #define _GNU_SOURCE
 #include <stdarg.h>
@@ -533,8 +534,9 @@ static void sc_watchdog(void) {
     CHECK(st.state == PROTO_STATE_IDLE, "state %u after STOP", st.state);
 }
 
-static void run_timing_master(void) {
+static void run_timing_master(uint16_t polarity) {
     proto_config_t c = base_config();
+    c.polarity = polarity;
     c.settle_us = TS_SETTLE_US;
     c.dead_time_us = TS_DEAD_US;
     c.trig_pulse_us = TS_TRIG_US;
@@ -638,7 +640,7 @@ int main(int argc, char **argv) {
                     "usage: fw_conformance --connect PATH [--target sim|qemu] [--scenario NAME] "
                     "[--verbose]\n"
                     "scenarios: basic strobe-drop loss watchdog slave corrupt timing-master "
-                    "timing-slave\n");
+                    "timing-master-inverted timing-slave\n");
             return 2;
         }
     }
@@ -688,7 +690,10 @@ int main(int argc, char **argv) {
     } else if (!strcmp(scenario, "corrupt")) {
         sc_corrupt();
     } else if (!strcmp(scenario, "timing-master")) {
-        run_timing_master();
+        run_timing_master(0);
+    } else if (!strcmp(scenario, "timing-master-inverted")) {
+        /* CAM_TRIG and PAT_LATCH active-low: the trace shows them inverted */
+        run_timing_master((uint16_t)((1u << PROTO_LINE_CAM_TRIG) | (1u << PROTO_LINE_PAT_LATCH)));
     } else if (!strcmp(scenario, "timing-slave")) {
         run_timing_slave();
     } else {
