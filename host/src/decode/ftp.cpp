@@ -14,12 +14,9 @@
 #include "core/error.hpp"
 
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
-#include <cstdio>
-#include <cstdlib>
 #include <cmath>
 #include <limits>
 #include <map>
@@ -224,23 +221,6 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
             votes[static_cast<size_t>(id)][k]++;
         }
     }
-    if (std::getenv("FRINGE_FTP_DEBUG")) {
-        cv::Mat mk(sz, CV_8U, cv::Scalar(0)), uw(sz, CV_8U, cv::Scalar(0));
-        for (int i = 0; i < n; ++i) {
-            const int y = i / sz.width, x = i % sz.width;
-            if (region[static_cast<size_t>(i)] >= 0) {
-                uw.at<unsigned char>(y, x) = static_cast<unsigned char>(
-                    std::fmod(un[static_cast<size_t>(i)] / (2 * kPi) * 4, 255.0));
-                if (ref.at<float>(y, x) > 1.5f * mean.at<float>(y, x))
-                    mk.at<unsigned char>(y, x) = 255;
-            }
-        }
-        cv::imwrite("/tmp/dbg/marker.png", mk);
-        cv::imwrite("/tmp/dbg/unwrapped.png", uw);
-        cv::Mat a8;
-        mean.convertTo(a8, CV_8U);
-        cv::imwrite("/tmp/dbg/mean.png", a8);
-    }
     std::vector<long> offset(static_cast<size_t>(regions), 0);
     std::vector<bool> anchored(static_cast<size_t>(regions), false);
     for (int id = 0; id < regions; ++id) {
@@ -252,12 +232,6 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
                 top = kv.second;
                 best_k = kv.first;
             }
-        }
-        if (std::getenv("FRINGE_FTP_DEBUG") && total > 0) {
-            std::fprintf(stderr, "region %d:", id);
-            for (const auto &kv : votes[static_cast<size_t>(id)])
-                std::fprintf(stderr, " k%ld=%d", kv.first, kv.second);
-            std::fprintf(stderr, "\n");
         }
         if (top >= 20 && top >= 0.6 * total) {
             anchored[static_cast<size_t>(id)] = true;

@@ -1,0 +1,171 @@
+// Every OpenCL kernel against its C++ reference on the lossless fixtures of tests/fixtures/decode
+// (the standard scene rendered on a small rig): coordinates within 2e-3 projector pixels where
+// both accept a pixel, and the same accept/reject decision on all but 0.2% of the pixels (those
+// sitting on a threshold). Also: the program binary cache.
+#include "core/error.hpp"
+#include "decode/decoder.hpp"
+#include "io/frames.hpp"
+#include "ocl/ocl_decode.hpp"
+#include "ocl/runtime.hpp"
+#include "patterns/pattern_set.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+
+#include <setjmp.h>
+#include <stdarg.h>
+#include <stddef.h>
+extern "C" {
+#include <cmocka.h>
+}
+
+using namespace fringe;
+using patterns::Axis;
+
+namespace {
+const std::string kRoot = "tests/fixtures/decode/";
+std::string g_cache;
+
+struct Fixture {
+    patterns::PatternSet set;
+    io::FrameStack frames;
+};
+Fixture load(const std::string &name) {
+    Fixture f;
+    f.set = patterns::load_manifest(kRoot + name);
+    f.frames = io::load_frames(kRoot + name, patterns::expected_frames(f.set, name));
+    return f;
+}
+
+ocl::Runtime *runtime() {
+    std::string why;
+    ocl::Runtime *rt = ocl::Runtime::get(&why);
+    if (!rt)
+        std::printf("no OpenCL device (%s): kernel comparisons skipped\n", why.c_str());
+    return rt;
+}
+
+void compare(const cv::Mat &ref_coord, const cv::Mat &ref_reason, const cv::Mat &cl_coord,
+             const cv::Mat &cl_reason, const char *what, const cv::Mat &ref_mod = {},
+             const cv::Mat &cl_mod = {}) {
+    const size_t n = ref_coord.total();
+    size_t differ = 0, both = 0;
+    double worst = 0, worst_mod = 0;
+    for (int y = 0; y < ref_coord.rows; ++y)
+        for (int x = 0; x < ref_coord.cols; ++x) {
+            const bool a = ref_reason.at<unsigned char>(y, x) == decode::kValid;
+            const bool b = cl_reason.at<unsigned char>(y, x) == decode::kValid;
+            if (ref_reason.at<unsigned char>(y, x) != cl_reason.at<unsigned char>(y, x))
+                ++differ;
+            if (a && b) {
+                ++both;
+                worst = std::fmax(worst,
+                                  std::fabs(ref_coord.at<float>(y, x) - cl_coord.at<float>(y, x)));
+            }
+            if (!ref_mod.empty())
+                worst_mod = std::fmax(worst_mod,
+                                      std::fabs(ref_mod.at<float>(y, x) - cl_mod.at<float>(y, x)));
+        }
+    std::printf("%s: %zu pixels valid in both, worst coordinate difference %.2e px, worst "
+                "modulation difference %.2e, %zu reasons differ\n",
+                what, both, worst, worst_mod, differ);
+    if (both < n / 4)
+        fail_msg("%s: only %zu of %zu pixels decoded", what, both, n);
+    if (worst > 2e-3 || differ > n / 500 || worst_mod > 1e-2)
+        fail_msg("%s: coordinate difference %g, modulation difference %g, %zu reasons differ", what,
+                 worst, worst_mod, differ);
+}
+
+void psp_kernel_matches_reference(void **) {
+    ocl::Runtime *rt = runtime();
+    if (!rt)
+        skip();
+    for (const char *name : {"psp", "psp16"}) {
+        const Fixture f = load(name);
+        const decode::DecodeParams p;
+        auto ratio = decode::typical_level_ratios(f.set, Axis::X, f.frames, p);
+        for (auto &v : ratio)
+            v *= static_cast<float>(p.min_modulation_ratio);
+        cv::Mat c1, m1, ph1, a1, r1, c2, m2, ph2, a2, r2;
+        decode::psp_reference(f.set, Axis::X, f.frames, p, ratio, c1, m1, ph1, a1, r1);
+        ocl::psp(*rt, f.set, Axis::X, f.frames, p, ratio, c2, m2, ph2, a2, r2);
+        compare(c1, r1, c2, r2, name, m1, m2);
+    }
+}
+
+void heterodyne_kernel_matches_reference(void **) {
+    ocl::Runtime *rt = runtime();
+    if (!rt)
+        skip();
+    const Fixture f = load("heterodyne");
+    cv::Mat c1, m1, ph1, a1, r1, c2, m2, ph2, a2, r2;
+    decode::heterodyne_reference(f.set, Axis::X, f.frames, {}, c1, m1, ph1, a1, r1);
+    ocl::heterodyne(*rt, f.set, Axis::X, f.frames, {}, c2, m2, ph2, a2, r2);
+    compare(c1, r1, c2, r2, "heterodyne", m1, m2);
+}
+
+void gray_kernels_match_reference(void **) {
+    ocl::Runtime *rt = runtime();
+    if (!rt)
+        skip();
+    {
+        const Fixture f = load("gray");
+        cv::Mat code1, r1, code2, r2;
+        decode::gray_reference(f.set, f.set.gray[0], f.frames, {}, code1, r1);
+        ocl::gray(*rt, f.set, f.set.gray[0], f.frames, {}, code2, r2);
+        cv::Mat c1, c2;
+        code1.convertTo(c1, CV_32F);
+        code2.convertTo(c2, CV_32F);
+        compare(c1, r1, c2, r2, "gray");
+    }
+    {
+        const Fixture f = load("gray-psp");
+        cv::Mat c1, m1, ph1, a1, r1, c2, m2, ph2, a2, r2;
+        decode::gray_psp_reference(f.set, Axis::X, f.frames, {}, c1, m1, ph1, a1, r1);
+        ocl::gray_psp(*rt, f.set, Axis::X, f.frames, {}, c2, m2, ph2, a2, r2);
+        compare(c1, r1, c2, r2, "gray-psp", m1, m2);
+    }
+}
+
+void program_binary_is_cached(void **) {
+    ocl::Runtime *rt = runtime();
+    if (!rt)
+        skip();
+    size_t bins = 0;
+    std::error_code ec;
+    for (const auto &e : std::filesystem::directory_iterator(g_cache + "/fringe/ocl", ec))
+        bins += e.path().extension() == ".bin";
+    std::printf("program origin: %s, %zu cached binaries\n", rt->program_origin().c_str(), bins);
+    assert_true(rt->program_origin() == "built" || rt->program_origin() == "cache");
+    assert_true(bins >= 1);
+}
+
+} // namespace
+
+int main() {
+    // A private cache: the first Runtime::get builds and stores the program there.
+    char tmpl[] = "/tmp/fringe-ocl-cache-XXXXXX";
+    const char *dir = mkdtemp(tmpl);
+    if (dir) {
+        g_cache = dir;
+        // PoCL keeps its own kernel cache under XDG_CACHE_HOME too: leave that one where it was.
+        const char *home = std::getenv("HOME");
+        if (home && !std::getenv("POCL_CACHE_DIR") && !std::getenv("XDG_CACHE_HOME"))
+            setenv("POCL_CACHE_DIR", (std::string(home) + "/.cache/pocl").c_str(), 1);
+        setenv("XDG_CACHE_HOME", dir, 1);
+    }
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(psp_kernel_matches_reference),
+        cmocka_unit_test(heterodyne_kernel_matches_reference),
+        cmocka_unit_test(gray_kernels_match_reference),
+        cmocka_unit_test(program_binary_is_cached),
+    };
+    const int rc = cmocka_run_group_tests_name("ocl", tests, nullptr, nullptr);
+    std::error_code ec;
+    if (dir)
+        std::filesystem::remove_all(dir, ec);
+    return rc;
+}
