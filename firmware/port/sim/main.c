@@ -179,6 +179,8 @@ static void service_io(int timeout_ms) {
                 close(fd); /* one client at a time */
             } else {
                 client_fd = fd;
+                int sz = 1 << 20; /* room for bursts of event batches */
+                setsockopt(fd, SOL_SOCKET, SO_SNDBUF, &sz, sizeof sz);
                 sim_tx_refused = false;
             }
         }
@@ -499,10 +501,16 @@ int main(int argc, char **argv) {
             break;
         watchdog_check();
         if (sim_opt.virtual_time) {
-            /* Host input first (without waiting), then advance to the next event. */
-            service_io(0);
-            if (!run_core())
-                break;
+            /* Host input (without waiting) at least every 200 us of virtual time, then advance
+             * to the next event. */
+            static uint64_t last_io = UINT64_MAX;
+            uint64_t io_every = (uint64_t)sim_opt.tick_hz / 5000u;
+            if (last_io == UINT64_MAX || sim_now() - last_io >= io_every) {
+                service_io(0);
+                last_io = sim_now();
+                if (!run_core())
+                    break;
+            }
             if (sim_tx_refused) {
                 service_io(100); /* the host reads slowly: time stands still meanwhile */
                 continue;
@@ -520,6 +528,8 @@ int main(int argc, char **argv) {
             }
             if (have) {
                 sim_set_now(next);
+            } else if (last_io != sim_now()) {
+                last_io = UINT64_MAX; /* nothing scheduled: look at the host before waiting */
             } else {
                 service_io(-1); /* nothing scheduled: wait for the host */
             }
