@@ -9,6 +9,16 @@
 
 core_t g_core;
 
+/* The configuration's polarity mask (proto_line_t bits) goes to the HAL unchanged. */
+_Static_assert(HAL_LINE_PAT0 == (int)PROTO_LINE_PAT0 &&
+                   HAL_LINE_PAT_LATCH == (int)PROTO_LINE_PAT_LATCH &&
+                   HAL_LINE_PROJ_TRIG == (int)PROTO_LINE_PROJ_TRIG &&
+                   HAL_LINE_CAM_TRIG == (int)PROTO_LINE_CAM_TRIG &&
+                   HAL_LINE_PROJ_VSYNC == (int)PROTO_LINE_PROJ_VSYNC &&
+                   HAL_LINE_CAM_STROBE == (int)PROTO_LINE_CAM_STROBE &&
+                   HAL_LINE_COUNT == (int)PROTO_LINE_COUNT,
+               "hal_line_t and proto_line_t must number the lines alike");
+
 #define SETTINGS_MAGIC 0x46524E47u /* "FRNG" */
 #define SETTINGS_VERSION 1u
 #define SETTINGS_SIZE (4u + 1u + PROTO_CONFIG_SIZE + 4u)
