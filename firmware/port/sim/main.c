@@ -10,6 +10,7 @@
 #include <poll.h>
 #include <pty.h>
 #include <termios.h>
+#include <time.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -148,8 +149,8 @@ static void drop_client(void) {
     }
 }
 
-/* Accepts clients, reads input, reports writability. `timeout_ms` < 0 blocks. */
-static void service_io(int timeout_ms) {
+/* Accepts clients, reads input, reports writability. Waits up to `timeout_us` (< 0: blocks). */
+static void service_io_us(int64_t timeout_us) {
     struct pollfd p[5];
     int n = 0, i_listen = -1, i_client = -1, i_pty = -1, i_bench = -1;
     if (listen_fd >= 0) {
@@ -169,7 +170,9 @@ static void service_io(int timeout_ms) {
         i_bench = n;
         p[n++] = (struct pollfd){.fd = bench_listen_fd, .events = POLLIN};
     }
-    int r = poll(p, (nfds_t)n, timeout_ms);
+    struct timespec ts = {.tv_sec = (time_t)(timeout_us / 1000000),
+                          .tv_nsec = (long)(timeout_us % 1000000) * 1000};
+    int r = ppoll(p, (nfds_t)n, timeout_us < 0 ? NULL : &ts, NULL);
     if (r <= 0)
         return;
     if (i_listen >= 0 && (p[i_listen].revents & POLLIN)) {
@@ -213,6 +216,10 @@ static void service_io(int timeout_ms) {
             sim_bench_fd_set(fd);
         }
     }
+}
+
+static void service_io(int timeout_ms) {
+    service_io_us(timeout_ms < 0 ? -1 : (int64_t)timeout_ms * 1000);
 }
 
 static bool stalled(void) {
@@ -535,14 +542,14 @@ int main(int argc, char **argv) {
             }
         } else {
             uint64_t next;
-            int timeout = 20;
+            int64_t timeout_us = 20000;
             if (sim_next_event(&next)) {
                 uint64_t now = sim_now();
-                uint64_t dt = next > now ? (next - now) * 1000u / sim_opt.tick_hz : 0;
-                if (dt < (uint64_t)timeout)
-                    timeout = (int)dt;
+                uint64_t dt = next > now ? (next - now) * 1000000u / sim_opt.tick_hz : 0;
+                if (dt < (uint64_t)timeout_us)
+                    timeout_us = (int64_t)dt;
             }
-            service_io(timeout);
+            service_io_us(timeout_us);
         }
     }
     hal_gpio_all_idle();
