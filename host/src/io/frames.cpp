@@ -5,11 +5,13 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <vector>
 
 namespace fringe::io {
 
@@ -31,6 +33,58 @@ void FrameStack::pack() {
     }
 }
 
+namespace {
+std::uint32_t crc32_ieee(const unsigned char *p, size_t n, std::uint32_t crc) {
+    static std::uint32_t table[256];
+    static bool ready = false;
+    if (!ready) {
+        for (std::uint32_t i = 0; i < 256; ++i) {
+            std::uint32_t c = i;
+            for (int k = 0; k < 8; ++k)
+                c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+            table[i] = c;
+        }
+        ready = true;
+    }
+    for (size_t i = 0; i < n; ++i)
+        crc = table[(crc ^ p[i]) & 0xFF] ^ (crc >> 8);
+    return crc;
+}
+
+// Walks the chunks after the signature, checking lengths and CRCs up to IEND, so a truncated or
+// damaged file is reported here in one line (libpng would print its own messages).
+void check_png_chunks(std::ifstream &in, const std::string &path) {
+    std::vector<unsigned char> buf;
+    bool seen_ihdr = false;
+    for (;;) {
+        unsigned char head[8];
+        in.read(reinterpret_cast<char *>(head), 8);
+        if (in.gcount() != 8)
+            throw Error(path + ": unreadable PNG (truncated: no IEND chunk)");
+        const std::uint32_t len = (std::uint32_t(head[0]) << 24) | (std::uint32_t(head[1]) << 16) |
+                                  (std::uint32_t(head[2]) << 8) | head[3];
+        if (len > 0x7fffffffu)
+            throw Error(path + ": unreadable PNG (bad chunk length)");
+        buf.resize(size_t(len) + 4);
+        std::memcpy(buf.data(), head + 4, 4);
+        in.read(reinterpret_cast<char *>(buf.data() + 4), len);
+        unsigned char crc[4];
+        in.read(reinterpret_cast<char *>(crc), 4);
+        if (!in)
+            throw Error(path + ": unreadable PNG (truncated inside a chunk)");
+        const std::uint32_t want = (std::uint32_t(crc[0]) << 24) | (std::uint32_t(crc[1]) << 16) |
+                                   (std::uint32_t(crc[2]) << 8) | crc[3];
+        if ((crc32_ieee(buf.data(), buf.size(), 0xFFFFFFFFu) ^ 0xFFFFFFFFu) != want)
+            throw Error(path + ": unreadable PNG (chunk CRC mismatch: corrupt data)");
+        if (!seen_ihdr && std::memcmp(head + 4, "IHDR", 4))
+            throw Error(path + ": unreadable PNG (first chunk is not IHDR)");
+        seen_ihdr = true;
+        if (!std::memcmp(head + 4, "IEND", 4))
+            return;
+    }
+}
+} // namespace
+
 cv::Mat read_gray_png(const std::string &path) {
     std::ifstream in(path, std::ios::binary);
     if (!in)
@@ -40,6 +94,7 @@ cv::Mat read_gray_png(const std::string &path) {
     static const unsigned char kSig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
     if (in.gcount() != 8 || std::memcmp(sig, kSig, 8))
         throw Error(path + ": not a PNG file (bad signature)");
+    check_png_chunks(in, path);
     in.close();
     cv::Mat m;
     try {
