@@ -79,7 +79,7 @@ $(FW_CONFORMANCE): tests/firmware/fw_conformance.c $(FW_CLIENT_SRCS) tests/firmw
                    $(COMMON_HOST_LIB)
 	@mkdir -p $(@D)
 	$(CC) -std=gnu11 -Wall -Wextra -Werror -g -O1 $(FW_INC) -Itests -o $@ $< $(FW_CLIENT_SRCS) \
-	  $(COMMON_HOST_LIB)
+	  $(COMMON_HOST_LIB) -lpthread
 $(FW_VCD_CHECK): tests/firmware/fw_vcd_check.c tests/firmware/fw_scenarios.h
 	@mkdir -p $(@D)
 	$(CC) -std=gnu11 -Wall -Wextra -Werror -g -O1 -Itests/firmware -o $@ $<

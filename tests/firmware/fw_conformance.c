@@ -6,17 +6,21 @@
  * scenarios that need the simulator's clock or fault options are skipped on --target qemu.
  *
  *   fw_conformance --connect PATH [--target sim|qemu] [--scenario NAME] [--verbose]
+ *                  [--bench-socket PATH]
  *
  * Scenarios: basic (default), strobe-drop, loss, watchdog, slave, corrupt, timing-master,
- * timing-master-inverted, timing-slave. Each sim-only scenario expects the simulator started with
- * matching options (see tests/firmware/run_sim_conformance.sh). Exit status 0 when every check
- * passed.
+ * timing-master-inverted, timing-slave, bench (reads the sim's --bench-socket stream). Each
+ * sim-only scenario expects the simulator started with matching options (see
+ * tests/firmware/run_sim_conformance.sh). Exit status 0 when every check passed.
  */
 #define _GNU_SOURCE
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
+#include <sys/un.h>
 #include <unistd.h>
 
 #include "fringe/crc32c.h"
@@ -25,7 +29,7 @@
 #include "fw_scenarios.h"
 
 static fw_client_t cl;
-static const char *sock_path;
+static const char *sock_path, *bench_path;
 static bool target_sim = true;
 static bool virtual_time;
 static unsigned checks, failures;
@@ -616,6 +620,87 @@ static void sc_corrupt(void) {
     CHECK(crc_errors > 0 || cl.errors > 0, "no corruption was reported (is it enabled?)");
 }
 
+/* The bench stream (sim --bench-socket): a reader thread keeps it drained, since the sim waits
+ * for its bench client. */
+static char *bench_buf;
+static size_t bench_len;
+static int bench_fd = -1;
+static pthread_mutex_t bench_mu = PTHREAD_MUTEX_INITIALIZER;
+
+static void *bench_reader(void *arg) {
+    (void)arg;
+    char tmp[4096];
+    for (;;) {
+        ssize_t n = read(bench_fd, tmp, sizeof tmp);
+        if (n <= 0)
+            return NULL;
+        pthread_mutex_lock(&bench_mu);
+        if (bench_len + (size_t)n < (64u << 20)) {
+            memcpy(bench_buf + bench_len, tmp, (size_t)n);
+            bench_len += (size_t)n;
+        }
+        pthread_mutex_unlock(&bench_mu);
+    }
+}
+
+static unsigned count_frames(void) {
+    unsigned n = 0;
+    pthread_mutex_lock(&bench_mu);
+    for (size_t i = 0; i + 6 < bench_len; i++)
+        if (!memcmp(bench_buf + i, " FRAME ", 7))
+            n++;
+    pthread_mutex_unlock(&bench_mu);
+    return n;
+}
+
+static void sc_bench(void) {
+    CHECK(bench_path != NULL, "--bench-socket PATH is required for this scenario");
+    if (!bench_path)
+        return;
+    struct sockaddr_un sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sun_family = AF_UNIX;
+    snprintf(sa.sun_path, sizeof sa.sun_path, "%s", bench_path);
+    bench_fd = socket(AF_UNIX, SOCK_STREAM, 0);
+    bench_buf = malloc(64u << 20);
+    CHECK(bench_fd >= 0 && bench_buf && connect(bench_fd, (struct sockaddr *)&sa, sizeof sa) == 0,
+          "cannot connect to the bench socket %s", bench_path);
+    pthread_t th;
+    pthread_create(&th, NULL, bench_reader, NULL);
+    usleep(100 * 1000); /* let the sim accept the bench client */
+    run_timing_master(0);
+    const unsigned total = TS_MASTER_STEPS * TS_MASTER_LOOPS;
+    for (int i = 0; i < 100 && count_frames() < total; i++)
+        usleep(20 * 1000);
+    shutdown(bench_fd, SHUT_RDWR);
+    pthread_join(th, NULL);
+    close(bench_fd);
+    /* FRAME lines: one per exposure, naming the pattern shown and the exposure in ticks */
+    unsigned k = 0, bad = 0, shown = 0, lines = 0;
+    uint64_t tpu = info.timer_hz / 1000000u;
+    bench_buf[bench_len < (64u << 20) ? bench_len : (64u << 20) - 1] = 0;
+    for (char *line = strtok(bench_buf, "\n"); line; line = strtok(NULL, "\n")) {
+        unsigned long long tick;
+        char what[16];
+        long long a, b;
+        int got = sscanf(line, "%llu %15s %lld %lld", &tick, what, &a, &b);
+        lines++;
+        if (got >= 2 && !strcmp(what, "SHOWN"))
+            shown++;
+        if (got == 4 && !strcmp(what, "FRAME")) {
+            ts_step_t st = ts_master_step(k % TS_MASTER_STEPS);
+            if (a != st.pattern || b != (long long)(st.exposure_us * tpu))
+                bad++;
+            k++;
+        }
+    }
+    CHECK(k == total && bad == 0, "bench stream: %u FRAME lines (want %u), %u wrong", k, total,
+          bad);
+    CHECK(shown == total, "bench stream: %u SHOWN lines, want %u", shown, total);
+    CHECK(lines > 4 * total, "bench stream: only %u lines", lines);
+    free(bench_buf);
+}
+
 int main(int argc, char **argv) {
     const char *scenario = "basic";
     for (int i = 1; i < argc; i++) {
@@ -631,6 +716,8 @@ int main(int argc, char **argv) {
                 fprintf(stderr, "fw_conformance: --target: '%s' is not sim or qemu\n", t);
                 return 2;
             }
+        } else if (!strcmp(argv[i], "--bench-socket") && i + 1 < argc) {
+            bench_path = argv[++i];
         } else if (!strcmp(argv[i], "--scenario") && i + 1 < argc) {
             scenario = argv[++i];
         } else if (!strcmp(argv[i], "--verbose")) {
@@ -638,9 +725,9 @@ int main(int argc, char **argv) {
         } else {
             fprintf(stderr,
                     "usage: fw_conformance --connect PATH [--target sim|qemu] [--scenario NAME] "
-                    "[--verbose]\n"
+                    "[--bench-socket PATH] [--verbose]\n"
                     "scenarios: basic strobe-drop loss watchdog slave corrupt timing-master "
-                    "timing-master-inverted timing-slave\n");
+                    "timing-master-inverted timing-slave bench\n");
             return 2;
         }
     }
@@ -694,6 +781,8 @@ int main(int argc, char **argv) {
     } else if (!strcmp(scenario, "timing-master-inverted")) {
         /* CAM_TRIG and PAT_LATCH active-low: the trace shows them inverted */
         run_timing_master((uint16_t)((1u << PROTO_LINE_CAM_TRIG) | (1u << PROTO_LINE_PAT_LATCH)));
+    } else if (!strcmp(scenario, "bench")) {
+        sc_bench();
     } else if (!strcmp(scenario, "timing-slave")) {
         run_timing_slave();
     } else {

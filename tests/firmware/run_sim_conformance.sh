@@ -14,6 +14,16 @@ run_case watchdog watchdog --virtual-time --stall-at-ms 50 --stall-ms 800
 run_case slave slave --virtual-time --vsync-period-us 500 --vsync-latency-us 0
 run_case corrupt corrupt --virtual-time --corrupt-rx-every 97
 
+# The bench stream tells a simulated camera which pattern each exposure saw.
+if sim_start bench --virtual-time --bench-socket "$WORK/bench-line.sock"; then
+  if timeout --kill-after=5 60 "$CONF" --connect "$SOCK" --target sim --scenario bench \
+       --bench-socket "$WORK/bench-line.sock"; then echo "ok   bench"; else
+    echo "FAIL bench"; fails=$((fails + 1)); fi
+  sim_stop bench
+  if [ -e "$WORK/bench-line.sock" ]; then
+    echo "FAIL bench: bench socket left behind"; fails=$((fails + 1)); fi
+fi
+
 # SIGINT is a clean stop too; bad options are refused with a message.
 if sim_start sigint --virtual-time; then sim_stop sigint INT && echo "ok   sigint"; fi
 if out=$("$SIM" --socket "$WORK/x.sock" --tick-hz 123 2>&1); then

@@ -2,6 +2,7 @@
  * The HAL on a discrete-event engine (see sim.h): a binary heap of timed events. Output line
  * changes are written to the VCD trace and the bench stream with the tick the core scheduled.
  */
+#include <errno.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -173,7 +174,10 @@ static void bench_write(const char *buf, size_t n) {
         return;
     while (n) {
         ssize_t w = write(bench_fd, buf, n);
+        if (w < 0 && errno == EINTR)
+            continue;
         if (w <= 0) {
+            close(bench_fd);
             bench_fd = -1; /* the bench client left; main.c accepts a new one */
             return;
         }
