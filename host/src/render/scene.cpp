@@ -404,6 +404,8 @@ Object make_checkerboard(int id, int inner_cols, int inner_rows, double square_m
         throw Error("checkerboard: square_mm must be positive");
     if (!(margin_mm >= 0) || !std::isfinite(margin_mm))
         throw Error("checkerboard: margin_mm must not be negative");
+    if (!(dark_albedo >= 0 && dark_albedo <= 1 && light_albedo >= 0 && light_albedo <= 1))
+        throw Error("checkerboard: dark_albedo and light_albedo must be in [0, 1]");
     Object o;
     o.id = id;
     o.name = "checkerboard";

@@ -280,6 +280,8 @@ Object object(const json &j, const std::string &w, const std::string &base_dir) 
         const double light = num_or(j, "light_albedo", w, 0.85);
         if (j.contains("material"))
             fail(w, "a checkerboard takes dark_albedo/light_albedo, not a material");
+        if (!(dark >= 0 && dark <= 1 && light >= 0 && light <= 1))
+            fail(w, "dark_albedo and light_albedo must be in [0, 1]");
         Object b = make_checkerboard(o.id, int(ic[0]), int(ic[1]), sq, pose(j, "pose", w), margin,
                                      dark, light);
         b.name = o.name.empty() ? b.name : o.name;
@@ -294,7 +296,12 @@ Object object(const json &j, const std::string &w, const std::string &base_dir) 
             fail(w + ".ply", "must not be empty");
         if (file[0] != '/')
             file = base_dir + "/" + file;
-        Mesh m = load_ply(file);
+        Mesh m;
+        try {
+            m = load_ply(file);
+        } catch (const Error &e) {
+            fail(w + ".ply", e.what());
+        }
         const double scale = num_or(j, "scale", w, 1.0);
         if (!(scale > 0))
             fail(w + ".scale", "must be positive");
