@@ -54,10 +54,12 @@ command -v qemu-system-arm >/dev/null || fail "qemu-system-arm not installed (to
 
 start_qemu() {
     rm -f "$sock"
-    # -icount shift=auto: virtual time tied to executed instructions (deterministic timers).
+    # QEMU_ICOUNT="-icount shift=auto" ties virtual time to executed instructions; by default
+    # virtual time follows the host clock, as the host's timeouts (wall clock) assume.
+    # shellcheck disable=SC2086
     qemu-system-arm -M netduinoplus2 -display none -monitor none \
         -chardev "socket,id=c0,path=$sock,server=on,wait=off" -serial chardev:c0 \
-        -icount shift=auto -kernel "$elf" </dev/null >"$tmp/qemu.log" 2>&1 &
+        ${QEMU_ICOUNT:-} -kernel "$elf" </dev/null >"$tmp/qemu.log" 2>&1 &
     qpid=$!
     for _ in $(seq 1 100); do
         [ -S "$sock" ] && return 0

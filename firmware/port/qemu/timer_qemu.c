@@ -10,7 +10,9 @@
 #include "port/stm32f4/regs.h"
 #include "port/stm32f4/timebase.h"
 
-#define MIN_LEAD_TICKS 50u
+/* The emulated CPU shares the host with other work: its reaction time to an alarm includes the
+ * host's scheduling delays (milliseconds on a loaded machine), so the core acts this far ahead. */
+#define MIN_LEAD_TICKS 3000u
 
 typedef struct {
     bool pending;
