@@ -78,6 +78,7 @@ typedef struct {
     uint32_t exposure_ticks, settle_ticks, dead_ticks, trig_ticks, delay_ticks, window_ticks;
     bool vsync_wait;
     uint64_t vsync_from;
+    uint64_t vsync_latest; /* latest CAM_TRIG start that still ends before the dead time */
     proto_event_t vsync_rec;
     uint32_t vsync_exposure;
     core_pending_t pending[CORE_PENDING_MAX];

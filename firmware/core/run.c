@@ -221,9 +221,8 @@ static void master_step(void) {
         g_core.vsync_rec = rec;
         g_core.vsync_exposure = s->exposure_us;
         /* Give up when the exposure could no longer end before the dead time. */
-        uint64_t budget = period - core_us_to_ticks(g_core.cfg.dead_time_us) -
-                          core_us_to_ticks(s->exposure_us) - g_core.delay_ticks;
-        core_timer_set(CORE_T_VSYNC, t0 + budget + 1u);
+        g_core.vsync_latest = t0 + period - g_core.dead_ticks - core_us_to_ticks(s->exposure_us);
+        core_timer_set(CORE_T_VSYNC, g_core.vsync_latest - g_core.delay_ticks + 1u);
     } else if (cam) {
         uint64_t t_cam = t1;
         if (!expose(t_cam, s->exposure_us, &rec, first))
@@ -278,6 +277,9 @@ static void slave_vsync(uint64_t tv) {
                        g_core.end_at > g_core.busy_until ? g_core.end_at : g_core.busy_until);
     } else {
         slave_prepare(g_core.busy_until - g_core.dead_ticks);
+        /* The projector must not advance before the next index is latched. */
+        if (g_core.latch_free > g_core.busy_until)
+            g_core.busy_until = g_core.latch_free;
     }
 }
 
@@ -308,6 +310,7 @@ proto_status_t core_run_start(void) {
     if (g_core.mode == PROTO_MODE_SLAVE) {
         hal_capture_enable(HAL_LINE_PROJ_VSYNC, true);
         slave_prepare(now + g_core.notice);
+        g_core.busy_until = g_core.latch_free;
     } else {
         bool vsync = false;
         for (uint16_t i = 0; i < g_core.step_count; i++)
@@ -400,7 +403,15 @@ void core_run_on_edge(hal_line_t line, bool asserted, uint64_t tick) {
                 t = now + g_core.notice;
                 rec.flags |= PROTO_EVT_LATE;
             }
-            expose(t, g_core.vsync_exposure, &rec, true);
+            if (t > g_core.vsync_latest) {
+                /* Too late to expose inside this step's period: no exposure, and say so. */
+                core_evlog_put(&rec);
+                core_send_log(PROTO_LOG_WARN, PROTO_ERR_TIMEOUT, "PROJ_VSYNC too late for step",
+                              rec.step);
+            } else {
+                expose(t, g_core.vsync_exposure, &rec, false);
+            }
+            maybe_finish();
         }
     }
 }

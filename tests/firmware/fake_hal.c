@@ -141,6 +141,8 @@ size_t hal_transport_write(const uint8_t *data, size_t len) {
             n = (size_t)fake.tx_accept;
         fake.tx_accept -= (long)n;
     }
+    if (fake.tx_read == fake.tx_len)
+        fake.tx_read = fake.tx_len = 0; /* everything was read: start over */
     if (fake.tx_len + n > fake.tx_cap) {
         fprintf(stderr, "fake transport store full\n");
         abort();
