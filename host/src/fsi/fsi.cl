@@ -1,0 +1,170 @@
+// Per camera pixel: inverse DFT of the accumulated spectrum (Hermitian half only), search of the
+// direct spot in the epipolar band and its subpixel location. The C++ reference is
+// host/src/fsi/decode.cpp (locate, transform_reference); keep the two in step.
+// Build options: -DGW=<grid width> -DGH=<grid height> -DCOEF_T=short|int -DLOCAL=0|1.
+
+#define HALF (GH / 2 + 1)
+#define EST_CENTROID 0
+#define EST_FLOOR_CENTROID 1
+#define EST_PARABOLIC 2
+
+static float cell_value(const float *h, int bx, int by, int i, int j, int *ok) {
+    int x = bx + i, y = by + j;
+#if LOCAL
+    x = ((x % GW) + GW) % GW;
+    y = ((y % GH) + GH) % GH;
+#else
+    if (x < 0 || y < 0 || x >= GW || y >= GH) {
+        *ok = 0;
+        return 0.0f;
+    }
+#endif
+    *ok = 1;
+    return h[y * GW + x];
+}
+
+__kernel void fsi_transform(__global const COEF_T *coef, const int npix,
+                            __global const int4 *src,   // HALF x GW: plane_re, plane_im, sign
+                            __global const float2 *twx, // GW: cos, sin of 2 pi k / GW
+                            __global const float2 *twy, // GH
+                            __global const float4 *line, __global const float2 *coarse,
+                            __global const float2 *cells, const float4 gp, const int rcw,
+                            const int rch, const float band, const int win, const int estimator,
+                            const int first, const int end, __global float8 *out) {
+    const int i = first + (int)get_global_id(0);
+    if (i >= end)
+        return;
+    float2 G[HALF * GW];
+    float h[GW * GH];
+    // First stage: G(ky, x) = sum_kx H(ky, kx) exp(+j 2 pi kx x / GW), for ky in the half.
+    for (int ky = 0; ky < HALF; ++ky) {
+        float2 Hr[GW];
+        for (int kx = 0; kx < GW; ++kx) {
+            const int4 s = src[ky * GW + kx];
+            const float re = (float)coef[(size_t)s.x * npix + i];
+            const float im = s.y >= 0 ? (float)s.z * (float)coef[(size_t)s.y * npix + i] : 0.0f;
+            Hr[kx] = (float2)(re, im);
+        }
+        for (int x = 0; x < GW; ++x) {
+            float2 acc = (float2)(0.0f, 0.0f);
+            for (int kx = 0; kx < GW; ++kx) {
+                const float2 t = twx[(kx * x) % GW];
+                acc.x += Hr[kx].x * t.x - Hr[kx].y * t.y;
+                acc.y += Hr[kx].x * t.y + Hr[kx].y * t.x;
+            }
+            G[ky * GW + x] = acc;
+        }
+    }
+    // Second stage, real part only: rows ky and GH - ky are conjugate.
+    const float inv = 1.0f / (float)(GW * GH);
+    float total = 0.0f;
+    for (int y = 0; y < GH; ++y) {
+        for (int x = 0; x < GW; ++x) {
+            float acc = G[x].x;
+            for (int ky = 1; ky < HALF; ++ky) {
+                const float2 t = twy[(ky * y) % GH];
+                const float2 g = G[ky * GW + x];
+                const float re = g.x * t.x - g.y * t.y;
+                acc += ((GH % 2 == 0) && ky == GH / 2) ? re : 2.0f * re;
+            }
+            h[y * GW + x] = acc * inv;
+            total += acc * inv;
+        }
+    }
+    float8 o = (float8)(0.0f, 0.0f, 0.0f, 0.0f, 0.0f, total, 0.0f, 0.0f);
+    const float4 l = line[i];
+    const float2 co = coarse[LOCAL ? i : 0];
+    if (!(l.w > 0.0f) || (LOCAL && !(isfinite(co.x) && isfinite(co.y)))) {
+        out[i] = o;
+        return;
+    }
+    int bx = -1, by = -1, bU = 0, bV = 0;
+    float best = -INFINITY;
+    for (int y = 0; y < GH; ++y) {
+        for (int x = 0; x < GW; ++x) {
+            int U = x, V = y;
+            float qx, qy;
+#if LOCAL
+            U = x + GW * (int)floor((co.x - (float)x) / (float)GW + 0.5f);
+            V = y + GH * (int)floor((co.y - (float)y) / (float)GH + 0.5f);
+            if (U < 0 || V < 0 || U >= rcw || V >= rch)
+                continue;
+            qx = gp.x + gp.z * (float)U + gp.w;
+            qy = gp.y + gp.z * (float)V + gp.w;
+#else
+            qx = cells[y * GW + x].x;
+            qy = cells[y * GW + x].y;
+#endif
+            const float d = fabs(l.x * qx + l.y * qy + l.z);
+            if (!(d <= band))
+                continue;
+            const float v = h[y * GW + x];
+            if (v > best) {
+                best = v;
+                bx = x;
+                by = y;
+                bU = U;
+                bV = V;
+            }
+        }
+    }
+    if (bx < 0) {
+        out[i] = o;
+        return;
+    }
+    int ok;
+    float fsum = 0.0f;
+    int fcount = 0;
+    for (int j = -win - 1; j <= win + 1; ++j)
+        for (int k = -win - 1; k <= win + 1; ++k) {
+            if (max(abs(k), abs(j)) != win + 1)
+                continue;
+            const float v = cell_value(h, bx, by, k, j, &ok);
+            if (ok) {
+                fsum += v;
+                ++fcount;
+            }
+        }
+    const float fl = fcount ? fsum / (float)fcount : 0.0f;
+    float sw = 0.0f, sx = 0.0f, sy = 0.0f, direct = 0.0f;
+    for (int j = -win; j <= win; ++j)
+        for (int k = -win; k <= win; ++k) {
+            const float v = cell_value(h, bx, by, k, j, &ok);
+            if (!ok)
+                continue;
+            direct += v - fl;
+            float w = estimator == EST_CENTROID ? v : v - fl;
+            if (w < 0.0f)
+                w = 0.0f;
+            sw += w;
+            sx += w * (float)k;
+            sy += w * (float)j;
+        }
+    float dx = 0.0f, dy = 0.0f;
+    if (estimator == EST_PARABOLIC) {
+        int ok2;
+        float a = cell_value(h, bx, by, -1, 0, &ok), c = cell_value(h, bx, by, 1, 0, &ok2);
+        if (ok && ok2) {
+            const float den = a - 2.0f * best + c;
+            if (den < 0.0f)
+                dx = clamp(0.5f * (a - c) / den, -0.5f, 0.5f);
+        }
+        a = cell_value(h, bx, by, 0, -1, &ok);
+        c = cell_value(h, bx, by, 0, 1, &ok2);
+        if (ok && ok2) {
+            const float den = a - 2.0f * best + c;
+            if (den < 0.0f)
+                dy = clamp(0.5f * (a - c) / den, -0.5f, 0.5f);
+        }
+    } else if (sw > 0.0f) {
+        dx = sx / sw;
+        dy = sy / sw;
+    }
+    o.s0 = (float)bU + dx;
+    o.s1 = (float)bV + dy;
+    o.s2 = best - fl;
+    o.s3 = fl;
+    o.s4 = direct;
+    o.s6 = 1.0f;
+    out[i] = o;
+}
