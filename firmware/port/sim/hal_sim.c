@@ -116,14 +116,22 @@ static sim_ev_t heap_pop(void) {
 
 /* ---- clock ---- */
 
-uint64_t sim_now(void) {
-    if (sim_opt.virtual_time)
-        return vnow;
+/* Real time: the wall clock in ticks. */
+uint64_t sim_wall_now(void) {
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
     uint64_t ns = (uint64_t)(t.tv_sec - t_start.tv_sec) * 1000000000u +
                   (uint64_t)((int64_t)t.tv_nsec - (int64_t)t_start.tv_nsec);
     return ns / (1000000000u / sim_opt.tick_hz);
+}
+
+/* What the core and the hardware agree is now. In real time it follows the wall clock, but only
+ * as far as the simulated hardware has run (sim_run_due): a timer can never look due before an
+ * input edge that happened earlier has been delivered, however late this process is scheduled. */
+static uint64_t hw_now;
+
+uint64_t sim_now(void) {
+    return sim_opt.virtual_time ? vnow : hw_now;
 }
 
 void sim_set_now(uint64_t t) {
@@ -312,6 +320,11 @@ bool sim_next_event(uint64_t *tick) {
 
 unsigned sim_run_due(void) {
     unsigned ran = 0;
+    if (!sim_opt.virtual_time) {
+        uint64_t wall = sim_wall_now();
+        if (wall > hw_now)
+            hw_now = wall;
+    }
     while (heap_n && heap[0].tick <= sim_now()) {
         sim_ev_t ev = heap_pop();
         ran++;

@@ -544,7 +544,7 @@ int main(int argc, char **argv) {
             uint64_t next;
             int64_t timeout_us = 20000;
             if (sim_next_event(&next)) {
-                uint64_t now = sim_now();
+                uint64_t now = sim_wall_now();
                 uint64_t dt = next > now ? (next - now) * 1000000u / sim_opt.tick_hz : 0;
                 if (dt < (uint64_t)timeout_us)
                     timeout_us = (int64_t)dt;

@@ -42,6 +42,7 @@ extern sim_options_t sim_opt;
 /* Clock and engine (hal_sim.c). */
 void sim_engine_init(FILE *vcd, int bench_fd);
 uint64_t sim_now(void);
+uint64_t sim_wall_now(void);  /* real time: the wall clock in ticks */
 void sim_set_now(uint64_t t); /* virtual time only */
 /* Runs every event due at or before now. Returns how many ran. */
 unsigned sim_run_due(void);
