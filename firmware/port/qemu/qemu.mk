@@ -30,5 +30,7 @@ $(QEMU_BOOT_CHECK): tests/qemu/qemu_boot_check.c $(COMMON_HOST_LIB)
 FIRMWARE_TARGETS += $(QEMU_ELF)
 TEST_DEPS        += $(QEMU_ELF) $(QEMU_BOOT_CHECK)
 TEST_BINS        += tests/qemu/run_qemu_conformance.sh
+# The wrapper finds the build folder through $BUILD.
+export BUILD
 
 -include $(QEMU_OBJS:.o=.d)
