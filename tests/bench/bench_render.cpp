@@ -1,0 +1,54 @@
+// Benchmark of the virtual scanner: precomputation and per-frame time of the standard scene at
+// 640x480 and 1920x1200 (same field of view), opaque and translucent. Numbers only.
+#include "render/renderer.hpp"
+
+#include <opencv2/core/utility.hpp>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+
+using namespace fringe::render;
+
+namespace {
+
+double ms_since(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void bench(const char *label, cv::Size camera, double f, bool translucent, int frames) {
+    RigSpec s;
+    s.camera = camera;
+    s.camera_f = f;
+    Scene scene = sphere_on_plane();
+    if (translucent) {
+        Material &m = scene.objects[1].material;
+        m.kind = MaterialKind::Translucent;
+        m.mean_free_path_mm = 0.5;
+        m.direct_fraction = 0.4;
+    }
+    const auto calib = make_rig(s);
+    auto t0 = std::chrono::steady_clock::now();
+    Renderer r(scene, calib, standard_options());
+    const double pre = ms_since(t0);
+    cv::Mat p(calib.projector.height, calib.projector.width, CV_8U);
+    for (int y = 0; y < p.rows; ++y)
+        for (int x = 0; x < p.cols; ++x)
+            p.at<uchar>(y, x) = uchar(127.5 + 127 * std::cos(2 * CV_PI * x / 24.0));
+    r.render(p, 0); // warm-up
+    t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < frames; ++i)
+        r.render(p, i);
+    const double per = ms_since(t0) / frames;
+    std::printf("render %-28s %4dx%-4d  precompute %8.1f ms   frame %7.2f ms   (%d threads)\n",
+                label, camera.width, camera.height, pre, per, cv::getNumThreads());
+}
+
+} // namespace
+
+int main() {
+    bench("sphere-on-plane", {640, 480}, 1800, false, 40);
+    bench("sphere-on-plane", {1920, 1200}, 5400, false, 10);
+    bench("sphere-on-plane translucent", {640, 480}, 1800, true, 20);
+    return 0;
+}
