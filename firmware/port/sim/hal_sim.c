@@ -35,7 +35,7 @@ typedef struct {
     uint32_t rx;  /* EV_RX: slot in the delayed-bytes ring */
 } sim_ev_t;
 
-#define HEAP_MAX 8192u
+#define HEAP_MAX 65536u
 static sim_ev_t heap[HEAP_MAX];
 static unsigned heap_n;
 static uint64_t order_next;
@@ -53,7 +53,6 @@ static bool level[HAL_LINE_COUNT];
 static uint32_t polarity;
 static bool capture_on[HAL_LINE_COUNT];
 static uint64_t pulse_end[HAL_LINE_COUNT];
-static uint32_t pulse_gen, alarm_gen;
 static bool alarm_armed;
 static uint64_t wd_deadline, wd_timeout;
 static bool wd_started;
@@ -74,7 +73,12 @@ static bool ev_before(const sim_ev_t *a, const sim_ev_t *b) {
     return a->tick < b->tick || (a->tick == b->tick && a->order < b->order);
 }
 
+static uint32_t pulse_gen, alarm_gen;
+static void heap_purge(void);
+
 static void heap_push(sim_ev_t ev) {
+    if (heap_n == HEAP_MAX)
+        heap_purge();
     if (heap_n == HEAP_MAX) {
         fprintf(stderr, "fringe-trigger-sim: event queue full, event dropped\n");
         return;
@@ -112,6 +116,35 @@ static sim_ev_t heap_pop(void) {
     if (heap_n)
         heap[i] = last;
     return top;
+}
+
+/* Drops replaced alarms and cancelled pulse edges, then restores the heap order. */
+static void heap_purge(void) {
+    unsigned n = 0;
+    for (unsigned i = 0; i < heap_n; i++) {
+        const sim_ev_t *e = &heap[i];
+        bool stale = (e->kind == EV_ALARM && e->gen != alarm_gen) ||
+                     (e->kind == EV_LINE && e->gen != pulse_gen);
+        if (!stale)
+            heap[n++] = *e;
+    }
+    heap_n = n;
+    for (unsigned i = heap_n / 2; i-- > 0;) {
+        unsigned j = i;
+        for (;;) {
+            unsigned l = 2 * j + 1, r = l + 1, m = j;
+            if (l < heap_n && ev_before(&heap[l], &heap[m]))
+                m = l;
+            if (r < heap_n && ev_before(&heap[r], &heap[m]))
+                m = r;
+            if (m == j)
+                break;
+            sim_ev_t t = heap[j];
+            heap[j] = heap[m];
+            heap[m] = t;
+            j = m;
+        }
+    }
 }
 
 /* ---- clock ---- */
