@@ -109,6 +109,13 @@ void test_scene_json_round_trip(void **) {
     ro.material.mean_free_path_mm = 0.7;
     ro.material.direct_fraction = 0.25;
     s.objects.push_back(ro);
+    Object mo;
+    mo.id = 11;
+    Mesh mesh;
+    mesh.vertices = {{-8, -8, 285.125}, {8, -8, 285}, {0, 8, 287.3}};
+    mesh.faces = {{0, 1, 2}};
+    mo.shape = mesh;
+    s.objects.push_back(mo);
     const std::string text = scene_to_json(s);
     Scene t = parse_scene(text, "round-trip");
     assert_int_equal(t.objects.size(), s.objects.size());
@@ -172,6 +179,12 @@ void test_scene_json_errors(void **) {
              R"({"type": "checkerboard", "inner_corners": [9, 6], "square_mm": 7, "light_albedo": 3, "pose": {"t": [0, 0, 300]}})"),
          "dark_albedo and light_albedo must be in [0, 1]"},
         {with(R"({"type": "mesh"})"), "missing string field 'ply'"},
+        {with(R"({"type": "mesh", "vertices": [[0, 0, 1]], "faces": [[0, 0, 1]]})"),
+         "faces[0]: indices must be integers in [0, 1)"},
+        {with(R"({"type": "mesh", "vertices": [[0, 0]], "faces": [[0, 0, 0]]})"),
+         "vertices[0]: must be [x, y, z]"},
+        {with(R"({"type": "mesh", "ply": "a.ply", "vertices": [[0, 0, 1]], "faces": [[0, 0, 0]]})"),
+         "not both"},
         {with(R"({"type": "mesh", "ply": "nowhere.ply"})"), "nowhere.ply: cannot open PLY file"},
         {with(
              R"({"type": "sphere", "centre": [0, 0, 300], "radius": 5, "material": {"albedo": 2}})"),

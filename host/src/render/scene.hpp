@@ -77,7 +77,7 @@ struct Rectangle {
 };
 
 // Triangle mesh (counter-clockwise or not: both sides are visible). Surface coordinates are the
-// hit point's x and y in the mesh frame. A bounding-volume hierarchy is built by `build()`.
+// hit point's camera-frame x and y. A bounding-volume hierarchy is built by `build()`.
 struct Mesh {
     std::vector<cv::Vec3d> vertices;
     std::vector<cv::Vec3i> faces;
@@ -173,8 +173,8 @@ Mesh load_ply(const std::string &path);
 Scene load_scene(const std::string &path);
 Scene parse_scene(const std::string &json_text, const std::string &where,
                   const std::string &base_dir = ".");
-// The scene as JSON text (meshes by vertex/face count and bounds, not their data); the format
-// load_scene reads for every shape except meshes.
+// The scene as JSON text in the format load_scene reads (meshes inline, already posed), so the
+// ground truth of a render (truth.json) is self-contained.
 std::string scene_to_json(const Scene &scene, int indent = 2);
 
 } // namespace fringe::render

@@ -288,19 +288,59 @@ Object object(const json &j, const std::string &w, const std::string &base_dir) 
         validate_material(b.material, w);
         return b;
     } else if (type == "mesh") {
-        keys({"ply", "scale", "pose"});
-        if (!j.contains("ply") || !j["ply"].is_string())
-            fail(w, "missing string field 'ply' (path of the PLY file)");
-        std::string file = j["ply"].get<std::string>();
-        if (file.empty())
-            fail(w + ".ply", "must not be empty");
-        if (file[0] != '/')
-            file = base_dir + "/" + file;
+        keys({"ply", "vertices", "faces", "scale", "pose"});
         Mesh m;
-        try {
-            m = load_ply(file);
-        } catch (const Error &e) {
-            fail(w + ".ply", e.what());
+        if (j.contains("ply")) {
+            if (j.contains("vertices") || j.contains("faces"))
+                fail(w, "give either 'ply' or 'vertices' and 'faces', not both");
+            if (!j["ply"].is_string())
+                fail(w + ".ply", "must be a string (path of the PLY file)");
+            std::string file = j["ply"].get<std::string>();
+            if (file.empty())
+                fail(w + ".ply", "must not be empty");
+            if (file[0] != '/')
+                file = base_dir + "/" + file;
+            try {
+                m = load_ply(file);
+            } catch (const Error &e) {
+                fail(w + ".ply", e.what());
+            }
+        } else {
+            if (!j.contains("vertices") || !j.contains("faces"))
+                fail(w, "missing string field 'ply' (or inline 'vertices' and 'faces')");
+            const json &vs = j["vertices"], &fs = j["faces"];
+            if (!vs.is_array() || vs.empty())
+                fail(w + ".vertices", "must be a non-empty array of [x, y, z]");
+            if (!fs.is_array() || fs.empty())
+                fail(w + ".faces", "must be a non-empty array of [i, j, k]");
+            for (size_t i = 0; i < vs.size(); ++i) {
+                const std::string wi = w + ".vertices[" + std::to_string(i) + "]";
+                if (!vs[i].is_array() || vs[i].size() != 3)
+                    fail(wi, "must be [x, y, z]");
+                cv::Vec3d v;
+                for (int k = 0; k < 3; ++k) {
+                    const json &e = vs[i][size_t(k)];
+                    if (!e.is_number() || !std::isfinite(e.get<double>()))
+                        fail(wi, "must hold finite numbers");
+                    v[k] = e.get<double>();
+                }
+                m.vertices.push_back(v);
+            }
+            for (size_t i = 0; i < fs.size(); ++i) {
+                const std::string wi = w + ".faces[" + std::to_string(i) + "]";
+                if (!fs[i].is_array() || fs[i].size() != 3)
+                    fail(wi, "must be [i, j, k]");
+                cv::Vec3i f;
+                for (int k = 0; k < 3; ++k) {
+                    const json &e = fs[i][size_t(k)];
+                    if (!e.is_number_integer() || e.get<long long>() < 0 ||
+                        e.get<long long>() >= (long long)m.vertices.size())
+                        fail(wi, "indices must be integers in [0, " +
+                                     std::to_string(m.vertices.size()) + ")");
+                    f[k] = int(e.get<long long>());
+                }
+                m.faces.push_back(f);
+            }
         }
         const double scale = num_or(j, "scale", w, 1.0);
         if (!(scale > 0))
@@ -408,11 +448,14 @@ std::string scene_to_json(const Scene &scene, int indent) {
             oj["v_range"] = {r->v_min, r->v_max};
         } else {
             const auto &m = std::get<Mesh>(o.shape);
-            oj["type"] = "mesh_summary";
-            oj["vertices"] = m.vertices.size();
-            oj["faces"] = m.faces.size();
-            if (!m.nodes.empty())
-                oj["bounds"] = {vec_json(m.nodes[0].lo), vec_json(m.nodes[0].hi)};
+            oj["type"] = "mesh";
+            json vs = json::array(), fs = json::array();
+            for (const cv::Vec3d &v : m.vertices)
+                vs.push_back(vec_json(v));
+            for (const cv::Vec3i &f : m.faces)
+                fs.push_back({f[0], f[1], f[2]});
+            oj["vertices"] = std::move(vs);
+            oj["faces"] = std::move(fs);
         }
         oj["material"] = material_json(o.material);
         j["objects"].push_back(oj);
