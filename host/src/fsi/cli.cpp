@@ -1,0 +1,386 @@
+// `fringe patterns` / `fringe decode` for the FSI methods: options, streaming frame reading with a
+// progress bar, outputs (cloud, depth, component pictures, probes) and the report.
+#include "fsi/cli.hpp"
+
+#include "core/error.hpp"
+#include "core/timer.hpp"
+#include "fsi/accumulator.hpp"
+#include "fsi/decode.hpp"
+#include "fsi/fsi_set.hpp"
+#include "geometry/calibration.hpp"
+#include "io/frames.hpp"
+#include "io/outputs.hpp"
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <unistd.h>
+
+namespace fringe::fsi {
+
+namespace {
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+// --key value options; every key must be known.
+std::map<std::string, std::string> parse_options(int argc, char **argv,
+                                                 const std::vector<std::string> &known) {
+    std::map<std::string, std::string> o;
+    for (int i = 1; i < argc; ++i) {
+        const std::string k = argv[i];
+        if (k.rfind("--", 0) != 0)
+            throw Error(std::string(argv[0]) + ": unexpected argument \"" + k + "\"");
+        bool ok = false;
+        for (const auto &n : known)
+            ok = ok || n == k;
+        if (!ok)
+            throw Error(std::string(argv[0]) + ": unknown option " + k);
+        if (i + 1 >= argc)
+            throw Error(k + ": missing value");
+        if (k == "--probe" && o.count(k))
+            o[k] += ";" + std::string(argv[++i]);
+        else
+            o[k] = argv[++i];
+    }
+    return o;
+}
+
+int to_int(const std::string &key, const std::string &v, int lo, int hi) {
+    char *end = nullptr;
+    const long x = std::strtol(v.c_str(), &end, 10);
+    if (v.empty() || *end || x < lo || x > hi)
+        throw Error(key + ": \"" + v + "\" must be an integer in " + std::to_string(lo) + ".." +
+                    std::to_string(hi));
+    return static_cast<int>(x);
+}
+double to_num(const std::string &key, const std::string &v, double lo, double hi) {
+    char *end = nullptr;
+    const double x = std::strtod(v.c_str(), &end);
+    if (v.empty() || *end || !std::isfinite(x) || x < lo || x > hi)
+        throw Error(key + ": \"" + v + "\" must be a number in [" + std::to_string(lo) + ", " +
+                    std::to_string(hi) + "]");
+    return x;
+}
+cv::Size to_size(const std::string &key, const std::string &v) {
+    int w = 0, h = 0;
+    char tail = 0;
+    if (std::sscanf(v.c_str(), "%dx%d%c", &w, &h, &tail) != 2 || w <= 0 || h <= 0)
+        throw Error(key + ": \"" + v + "\" must be WIDTHxHEIGHT");
+    return {w, h};
+}
+cv::Rect to_region(const std::string &key, const std::string &v) {
+    int w = 0, h = 0, x = 0, y = 0;
+    char tail = 0;
+    if (std::sscanf(v.c_str(), "%dx%d+%d+%d%c", &w, &h, &x, &y, &tail) != 4 || w <= 0 || h <= 0 ||
+        x < 0 || y < 0)
+        throw Error(key + ": \"" + v + "\" must be WIDTHxHEIGHT+X+Y");
+    return {x, y, w, h};
+}
+std::vector<cv::Point> to_probes(const std::string &v) {
+    std::vector<cv::Point> out;
+    size_t at = 0;
+    while (at <= v.size()) {
+        const size_t e = v.find(';', at);
+        const std::string one = v.substr(at, e == std::string::npos ? std::string::npos : e - at);
+        int u = 0, w = 0;
+        char tail = 0;
+        if (std::sscanf(one.c_str(), "%d,%d%c", &u, &w, &tail) != 2 || u < 0 || w < 0)
+            throw Error("--probe: \"" + one + "\" must be U,V (camera pixel)");
+        out.emplace_back(u, w);
+        if (e == std::string::npos)
+            break;
+        at = e + 1;
+    }
+    return out;
+}
+
+bool g_tty = false;
+void bar(const char *what, long done, long total) {
+    if (!g_tty || total <= 0)
+        return;
+    const int width = 30;
+    const int fill = static_cast<int>(width * done / total);
+    std::fprintf(stderr, "\r%-18s [%.*s%*s] %ld/%ld", what, fill, "##############################",
+                 width - fill, "", done, total);
+    if (done >= total)
+        std::fprintf(stderr, "\n");
+    std::fflush(stderr);
+}
+void pattern_bar(int done, int total) {
+    bar("fsi patterns", done, total);
+}
+
+const char *usage_patterns =
+    "usage: fringe patterns --method fsi|fsi-local --projector WxH --out DIR [--period P] "
+    "[--block B] [--region WxH+X+Y] [--coarse-periods P1,P2,..] [--gamma G | --response FILE]";
+const char *usage_decode =
+    "usage: fringe decode --patterns DIR --frames DIR --calib FILE --out DIR [--device "
+    "auto|opencl|cpu] [--estimator parabolic|floor-centroid|centroid] [--band PX] [--window R] "
+    "[--probe U,V]...";
+} // namespace
+
+bool handles_patterns_dir(const std::string &dir) {
+    return is_fsi_manifest(dir);
+}
+
+int patterns_main(int argc, char **argv) {
+    try {
+        g_tty = isatty(2);
+        const auto o = parse_options(argc, argv,
+                                     {"--method", "--projector", "--out", "--period", "--block",
+                                      "--region", "--coarse-periods", "--gamma", "--response"});
+        if (!o.count("--method") || !o.count("--projector") || !o.count("--out"))
+            throw Error(usage_patterns);
+        FsiOptions opt;
+        const std::string m = o.at("--method");
+        if (m == "fsi")
+            opt.method = Method::Full;
+        else if (m == "fsi-local")
+            opt.method = Method::Local;
+        else
+            throw Error("--method: \"" + m + "\" is not fsi or fsi-local");
+        const cv::Size proj = to_size("--projector", o.at("--projector"));
+        if (o.count("--period"))
+            opt.period = to_int("--period", o.at("--period"), 1, 1024);
+        if (o.count("--block"))
+            opt.block = to_int("--block", o.at("--block"), 1, 256);
+        if (o.count("--region"))
+            opt.region = to_region("--region", o.at("--region"));
+        if (opt.method == Method::Full && !o.count("--region") && !o.count("--block"))
+            throw Error("--method fsi: give --region and/or --block (the whole projector at full "
+                        "resolution would take 2 x " +
+                        std::to_string(static_cast<long long>(proj.area())) + " patterns)");
+        if (o.count("--coarse-periods")) {
+            if (opt.method != Method::Local)
+                throw Error("--coarse-periods: only for fsi-local");
+            std::string v = o.at("--coarse-periods");
+            size_t at = 0;
+            while (at < v.size()) {
+                size_t e = v.find(',', at);
+                if (e == std::string::npos)
+                    e = v.size();
+                opt.coarse_periods.push_back(
+                    to_num("--coarse-periods", v.substr(at, e - at), 2, 1e6));
+                at = e + 1;
+            }
+        }
+        patterns::Compensation comp;
+        if (o.count("--gamma") && o.count("--response"))
+            throw Error("--gamma and --response: give one of them");
+        if (o.count("--gamma"))
+            comp = patterns::gamma_compensation(to_num("--gamma", o.at("--gamma"), 0.05, 20));
+        if (o.count("--response"))
+            comp = patterns::load_response(o.at("--response"));
+        const FsiSet set = make_fsi_set(proj.width, proj.height, opt, comp);
+        write_fsi_set(set, o.at("--out"), pattern_bar);
+        std::printf("%s: %d patterns (%d sinusoids over a %dx%d grid of %d-px cells, %d coarse) in "
+                    "%s\n",
+                    method_name(set.method), set.total_frames(), set.fsi_frames, set.grid_w,
+                    set.grid_h, set.block, set.total_frames() - set.fsi_frames,
+                    o.at("--out").c_str());
+        return 0;
+    } catch (const std::exception &e) {
+        std::fprintf(stderr, "fringe patterns: %s\n", e.what());
+        return 2;
+    }
+}
+
+namespace {
+// Transport picture of one probe pixel: the grid scaled to >= 256 px with nearest cells, the
+// found peak circled; values mapped from min to max.
+void write_probe(const std::string &dir, const FsiSet &set, const Spectra &sp, const FsiResult &res,
+                 cv::Point p, json &probes) {
+    const cv::Mat h = transport_reference(set, sp, p);
+    double lo, hi;
+    cv::minMaxLoc(h, &lo, &hi);
+    cv::Mat g;
+    h.convertTo(g, CV_8U, hi > lo ? 255.0 / (hi - lo) : 0, hi > lo ? -lo * 255.0 / (hi - lo) : 0);
+    const int scale = std::max(1, 256 / std::max(set.grid_w, set.grid_h));
+    cv::Mat big;
+    cv::resize(g, big, cv::Size(), scale, scale, cv::INTER_NEAREST);
+    cv::cvtColor(big, big, cv::COLOR_GRAY2BGR);
+    const float px = res.proj_x.at<float>(p), py = res.proj_y.at<float>(p);
+    json j = {{"pixel", {p.x, p.y}},
+              {"grid", {set.grid_w, set.grid_h}},
+              {"min", lo},
+              {"max", hi},
+              {"reason", decode::reason_name(res.reason.at<uchar>(p))}};
+    if (std::isfinite(px) && std::isfinite(py)) {
+        // Cell of the spot, folded into the grid for fsi-local.
+        double cu = (px - set.region.x - 0.5 * (set.block - 1)) / set.block;
+        double cv_ = (py - set.region.y - 0.5 * (set.block - 1)) / set.block;
+        if (set.method == Method::Local) {
+            cu -= set.grid_w * std::floor(cu / set.grid_w);
+            cv_ -= set.grid_h * std::floor(cv_ / set.grid_h);
+        }
+        cv::circle(big, cv::Point(int((cu + 0.5) * scale), int((cv_ + 0.5) * scale)),
+                   std::max(3, scale), cv::Scalar(0, 0, 255), 1, cv::LINE_AA);
+        j["projector"] = {px, py};
+    }
+    const std::string path =
+        dir + "/probe_" + std::to_string(p.x) + "_" + std::to_string(p.y) + ".png";
+    if (!cv::imwrite(path, big))
+        throw Error(path + ": cannot write the probe picture");
+    j["picture"] = fs::path(path).filename().string();
+    probes.push_back(j);
+}
+} // namespace
+
+int decode_main(int argc, char **argv) {
+    try {
+        g_tty = isatty(2);
+        const auto o = parse_options(argc, argv,
+                                     {"--patterns", "--frames", "--calib", "--out", "--device",
+                                      "--estimator", "--band", "--window", "--probe"});
+        for (const char *k : {"--patterns", "--frames", "--calib", "--out"})
+            if (!o.count(k))
+                throw Error(std::string(usage_decode) + " (" + k + " missing)");
+        core::StageTimes times;
+        core::Stopwatch sw;
+        const FsiSet set = load_manifest(o.at("--patterns"));
+        const geometry::Calibration calib = geometry::load_calibration(o.at("--calib"));
+        FsiParams prm;
+        decode::Device device = decode::Device::Auto;
+        if (o.count("--device")) {
+            const std::string d = o.at("--device");
+            if (d == "opencl")
+                device = decode::Device::OpenCL;
+            else if (d == "cpu" || d == "cpu-ref")
+                device = decode::Device::CpuRef;
+            else if (d != "auto")
+                throw Error("--device: \"" + d + "\" is not auto, opencl or cpu");
+        }
+        if (o.count("--estimator"))
+            prm.estimator = parse_estimator(o.at("--estimator"));
+        if (o.count("--band"))
+            prm.epipolar_band = to_num("--band", o.at("--band"), 0.1, 1000);
+        if (o.count("--window"))
+            prm.window = to_int("--window", o.at("--window"), 1, 8);
+        std::vector<cv::Point> probes;
+        if (o.count("--probe"))
+            probes = to_probes(o.at("--probe"));
+        times.add("load", sw.elapsed_ms());
+
+        // Stream the frames: read a batch in parallel, push in order, drop.
+        sw.reset();
+        const std::string fdir = o.at("--frames");
+        if (!fs::is_directory(fdir))
+            throw Error(fdir + ": frames directory does not exist");
+        const int n = set.total_frames();
+        {
+            const std::string extra = fdir + "/" + io::frame_name(n);
+            if (fs::exists(extra))
+                throw Error(extra + ": extra frame (the pattern set has only " + std::to_string(n) +
+                            " frames)");
+        }
+        Accumulator acc(set);
+        const int batch = 16;
+        std::vector<cv::Mat> frames(batch);
+        for (int first = 0; first < n; first += batch) {
+            const int m = std::min(batch, n - first);
+            std::vector<std::string> errors(static_cast<size_t>(m));
+            cv::parallel_for_(cv::Range(0, m), [&](const cv::Range &r) {
+                for (int k = r.start; k < r.end; ++k) {
+                    const std::string p = fdir + "/" + io::frame_name(first + k);
+                    try {
+                        if (!fs::exists(p))
+                            throw Error(p + ": missing frame (the pattern set needs " +
+                                        std::to_string(n) + ")");
+                        frames[static_cast<size_t>(k)] = io::read_gray_png(p);
+                    } catch (const std::exception &e) {
+                        errors[static_cast<size_t>(k)] = e.what();
+                    }
+                }
+            });
+            for (int k = 0; k < m; ++k) {
+                if (!errors[static_cast<size_t>(k)].empty())
+                    throw Error(errors[static_cast<size_t>(k)]);
+                try {
+                    acc.push(first + k, frames[static_cast<size_t>(k)]);
+                } catch (const Error &e) {
+                    throw Error(fdir + "/" + e.what());
+                }
+                frames[static_cast<size_t>(k)].release();
+            }
+            bar("reading frames", first + m, n);
+        }
+        const Spectra sp = acc.finish();
+        times.add("read+accumulate", sw.elapsed_ms());
+
+        FsiResult res = decode(set, sp, calib, prm, device, bar);
+        for (const auto &s : res.times.stages)
+            times.add(s.first, s.second);
+
+        sw.reset();
+        const std::string out = o.at("--out");
+        std::error_code ec;
+        fs::create_directories(out, ec);
+        if (ec)
+            throw Error(out + ": cannot create the directory (" + ec.message() + ")");
+        cv::Mat depth(res.points.size(), CV_32F), quality(res.points.size(), CV_32F),
+            intensity(res.points.size(), CV_32F);
+        const double full = sp.bits == 16 ? 65535.0 : 255.0;
+        for (int y = 0; y < depth.rows; ++y)
+            for (int x = 0; x < depth.cols; ++x) {
+                depth.at<float>(y, x) = res.points.at<cv::Vec3f>(y, x)[2];
+                intensity.at<float>(y, x) =
+                    float(std::clamp(res.direct.at<float>(y, x) / full, 0.0, 1.0));
+                const float r = res.ratio.at<float>(y, x);
+                quality.at<float>(y, x) = std::isfinite(r) ? std::clamp(r, 0.f, 1.f) : 0.f;
+            }
+        const size_t npts = io::write_ply(out + "/cloud.ply", res.points, intensity, quality);
+        const cv::Vec2d range = io::write_depth_pictures(out, depth);
+        double dmax = 0, gmax = 0;
+        cv::minMaxLoc(res.direct, nullptr, &dmax);
+        cv::minMaxLoc(res.global, nullptr, &gmax);
+        io::write_scaled_png(out + "/direct.png", res.direct, 0, std::max(dmax, 1.0));
+        io::write_scaled_png(out + "/global.png", res.global, 0, std::max(gmax, 1.0));
+        io::write_scaled_png(out + "/ratio.png", res.ratio, 0, 1.0);
+        io::write_reason_png(out + "/reason.png", res.reason);
+        json pj = json::array();
+        for (const cv::Point &p : probes)
+            write_probe(out, set, sp, res, p, pj);
+        times.add("write", sw.elapsed_ms());
+
+        json rep;
+        rep["method"] = method_name(set.method);
+        rep["points"] = npts;
+        rep["device"] = res.device;
+        rep["estimator"] = estimator_name(prm.estimator);
+        rep["frames"] = n;
+        rep["grid"] = {set.grid_w, set.grid_h};
+        rep["block"] = set.block;
+        rep["coefficient_bytes"] = sp.bytes();
+        rep["depth_range_mm"] = {range[0], range[1]};
+        json st = json::object();
+        for (const auto &s : times.stages)
+            st[s.first + "_ms"] = s.second;
+        st["total_ms"] = times.total_ms();
+        rep["timings"] = st;
+        rep["peak_memory_kib"] = core::peak_rss_kib();
+        json reasons = json::object();
+        std::vector<long> counts(decode::kReasonCount, 0);
+        for (int y = 0; y < res.reason.rows; ++y)
+            for (int x = 0; x < res.reason.cols; ++x)
+                ++counts[std::min<size_t>(res.reason.at<uchar>(y, x), counts.size() - 1)];
+        for (size_t r = 0; r < counts.size(); ++r)
+            reasons[decode::reason_name(static_cast<uint8_t>(r))] = counts[r];
+        rep["reasons"] = reasons;
+        if (!pj.empty())
+            rep["probes"] = pj;
+        io::write_text(out + "/report.json", rep.dump(2) + "\n");
+        std::printf("%s: %zu points, %.0f ms, peak memory %ld MiB (%s)\n", method_name(set.method),
+                    npts, times.total_ms(), core::peak_rss_kib() / 1024, res.device.c_str());
+        return 0;
+    } catch (const std::exception &e) {
+        std::fprintf(stderr, "fringe decode: %s\n", e.what());
+        return 2;
+    }
+}
+
+} // namespace fringe::fsi
