@@ -1,9 +1,6 @@
 // Firmware update orchestration (flasher.hpp).
 #include "flash/flasher.hpp"
 
-#include "flash/an3155.hpp"
-#include "flash/dfuse.hpp"
-#include "gpio/gpio.hpp"
 #include "link/client.hpp"
 #include "link/transport.hpp"
 
@@ -51,7 +48,18 @@ void request_bootloader(const std::string &uri) {
 
 } // namespace
 
-void flash_controller(const FlashOptions &opt) {
+FlashBackends default_backends() {
+    FlashBackends b;
+    b.request_bootloader = request_bootloader;
+    b.open_dfu = open_usb_dfu;
+    b.open_serial = open_serial_bootloader;
+    b.open_lines = [](const std::string &spec) {
+        return gpio::open_gpiod(gpio::parse_line_config(spec));
+    };
+    return b;
+}
+
+void flash_controller(const FlashOptions &opt, const FlashBackends &io) {
     // 1. The image, completely checked before anything touches the board.
     FirmwareImage img = load_image(opt.image);
     std::fprintf(stderr, "image: %s, %zu bytes, CRC-32C %08x, build '%s'\n", opt.image.c_str(),
@@ -62,7 +70,7 @@ void flash_controller(const FlashOptions &opt) {
 
     std::unique_ptr<gpio::Lines> lines;
     if (!opt.gpio.empty()) {
-        lines = gpio::open_gpiod(gpio::parse_line_config(opt.gpio));
+        lines = io.open_lines(opt.gpio);
         if (!lines->has(gpio::Line::Boot0) || !lines->has(gpio::Line::Nrst))
             throw Error("--gpio needs both boot0= and nrst= lines");
     }
@@ -71,7 +79,7 @@ void flash_controller(const FlashOptions &opt) {
         // 2a. UART: BOOT0 high + reset puts the ROM's USART bootloader in charge.
         if (lines)
             gpio::enter_bootloader(*lines);
-        std::unique_ptr<ByteLink> link = open_serial_bootloader(opt.uart, opt.uart_baud);
+        std::unique_ptr<ByteLink> link = io.open_serial(opt.uart, opt.uart_baud);
         program_uart(*link, img, prog, nullptr, !lines);
         if (lines)
             gpio::reset_controller(*lines); // BOOT0 low again: starts the new firmware
@@ -85,11 +93,11 @@ void flash_controller(const FlashOptions &opt) {
         gpio::enter_bootloader(*lines);
     } else if (opt.link != "none") {
         try {
-            request_bootloader(opt.link);
+            io.request_bootloader(opt.link);
         } catch (const Error &e) {
             // Already in DFU mode is fine; anything else is the error to report.
             try {
-                auto probe = open_usb_dfu(0);
+                auto probe = io.open_dfu(0);
                 std::fprintf(stderr, "controller not reachable (%s); a DFU device is present\n",
                              e.what());
             } catch (const Error &) {
@@ -98,7 +106,7 @@ void flash_controller(const FlashOptions &opt) {
             }
         }
     }
-    std::unique_ptr<DfuTransport> dfu = open_usb_dfu(opt.dfu_wait_ms);
+    std::unique_ptr<DfuTransport> dfu = io.open_dfu(opt.dfu_wait_ms);
     DfuseProgrammer programmer(*dfu, prog);
     programmer.program(img);
     if (lines)

@@ -6,8 +6,13 @@
 // Success is reported only after the read-back of the whole image matched.
 #pragma once
 
+#include "flash/an3155.hpp"
+#include "flash/dfuse.hpp"
 #include "flash/image.hpp"
+#include "gpio/gpio.hpp"
 
+#include <functional>
+#include <memory>
 #include <string>
 
 namespace fringe::flash {
@@ -25,8 +30,19 @@ struct FlashOptions {
     bool check_only = false; // only check the image
 };
 
-// Runs the update; throws fringe::Error with one line saying what failed.
-void flash_controller(const FlashOptions &opt);
+// What the update talks to; the defaults are the real devices, tests pass simulations.
+struct FlashBackends {
+    // Asks the running firmware at `uri` to enter its ROM bootloader (REBOOT_BOOT).
+    std::function<void(const std::string &uri)> request_bootloader;
+    std::function<std::unique_ptr<DfuTransport>(int wait_ms)> open_dfu;
+    std::function<std::unique_ptr<ByteLink>(const std::string &device, int baud)> open_serial;
+    std::function<std::unique_ptr<gpio::Lines>(const std::string &spec)> open_lines;
+};
+FlashBackends default_backends();
+
+// Runs the update; throws fringe::Error with one line saying what failed. Returns only after
+// the whole image was read back and matched.
+void flash_controller(const FlashOptions &opt, const FlashBackends &io = default_backends());
 
 // Terminal progress bar ("write  [########......]  57%"); ctx is ignored.
 void progress_bar(void *ctx, const char *phase, std::size_t done, std::size_t total);
