@@ -93,6 +93,11 @@ void psp_kernel_matches_reference(void **) {
         decode::psp_reference(f.set, Axis::X, f.frames, p, ratio, c1, m1, ph1, a1, r1);
         ocl::psp(*rt, f.set, Axis::X, f.frames, p, ratio, c2, m2, ph2, a2, r2);
         compare(c1, r1, c2, r2, name, m1, m2);
+        // Without the auxiliary outputs the layout-specialised kernel runs.
+        cv::Mat c3, m3, ph3, a3, r3;
+        ocl::psp(*rt, f.set, Axis::X, f.frames, p, ratio, c3, m3, ph3, a3, r3, false);
+        assert_true(ph3.empty() && a3.empty());
+        compare(c1, r1, c3, r3, (std::string(name) + " (specialised kernel)").c_str(), m1, m3);
     }
 }
 

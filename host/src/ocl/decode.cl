@@ -17,6 +17,23 @@ enum {
     R_OUTSIDE = 6
 };
 
+// atan2 to about 1e-5 rad (a minimax polynomial of atan on [0, 1]): the phase needs no more
+// (1e-5 rad of a 16 px period is 3e-5 px) and the library atan2 dominates the kernel on CPUs.
+inline float fast_atan2(float y, float x) {
+    const float ax = fabs(x), ay = fabs(y);
+    const float mx = fmax(ax, ay), mn = fmin(ax, ay);
+    const float a = mx > 0.0f ? mn / mx : 0.0f;
+    const float s = a * a;
+    float r = ((((-0.0117212f * s + 0.05265332f) * s - 0.11643287f) * s + 0.19354346f) * s -
+               0.33262347f) *
+                  s +
+              0.99997726f;
+    r *= a;
+    r = ay > ax ? 1.57079637f - r : r;
+    r = x < 0.0f ? 3.14159274f - r : r;
+    return y < 0.0f ? -r : r;
+}
+
 inline float sample(__global const uchar *fr, int is16, size_t idx) {
     return is16 ? (float)((__global const ushort *)fr)[idx] : (float)fr[idx];
 }
@@ -40,7 +57,7 @@ inline level_eval eval_level(__global const uchar *fr, int is16, size_t npix, si
             c += coef[o + 1] * v;
             a += coef[o + 2] * v;
         }
-        float ph = atan2(s, c);
+        float ph = fast_atan2(s, c);
         if (ph < 0.0f)
             ph += TWO_PI;
         if (ph >= TWO_PI)
@@ -280,3 +297,67 @@ __kernel void gray_psp_decode(__global const uchar *fr, int is16, int npix, int4
         mean[i] = e.bg;
     reason[i] = r;
 }
+
+#ifdef PSP_NLEV
+// psp_decode for one layout fixed at build time (all levels linear): frame type PSP_T, level
+// count, first frames, steps, periods and coefficients are compile-time constants, so the loops
+// unroll and the work-items vectorise. Same arithmetic as psp_decode.
+__constant int psp_first[PSP_NLEV] = {PSP_FIRST};
+__constant int psp_steps[PSP_NLEV] = {PSP_STEPS};
+__constant float psp_period[PSP_NLEV] = {PSP_PERIODS};
+__constant float psp_coef[] = {PSP_COEFS};
+
+__kernel void psp_fixed(__global const PSP_T *fr, int npix, __global const float *prm,
+                        __global const float *ratio_min, __global float *coord,
+                        __global float *modulation, __global uchar *reason) {
+    const int gi = get_global_id(0);
+    if (gi >= npix)
+        return;
+    const size_t i = (size_t)gi, n = (size_t)npix;
+    const float full = prm[0], extent = prm[1], top_wrap = prm[2], tol = prm[3];
+    int sat = 0, inconsistent = 0, o = 0;
+    float x = 0.0f, prev_mod = 0.0f, mod = 0.0f, bg = 0.0f;
+#pragma unroll
+    for (int l = 0; l < PSP_NLEV; ++l) {
+        float s = 0.0f, c = 0.0f, a = 0.0f;
+#pragma unroll
+        for (int k = 0; k < psp_steps[l]; ++k) {
+            const float v = (float)fr[(size_t)(psp_first[l] + k) * n + i];
+            sat |= v >= full;
+            s += psp_coef[3 * o] * v;
+            c += psp_coef[3 * o + 1] * v;
+            a += psp_coef[3 * o + 2] * v;
+            ++o;
+        }
+        float ph = fast_atan2(s, c);
+        if (ph < 0.0f)
+            ph += TWO_PI;
+        if (ph >= TWO_PI)
+            ph = 0.0f;
+        mod = sqrt(s * s + c * c);
+        bg = a;
+        const float per = psp_period[l];
+        const float frac = ph / TWO_PI;
+        if (l == 0) {
+            x = frac * per;
+            if (x >= top_wrap)
+                x -= per;
+        } else {
+            const float t = x / per - frac;
+            const float kk = rint(t);
+            if (fabs(t - kk) > tol || mod < ratio_min[l] * prev_mod)
+                inconsistent = 1;
+            x = (kk + frac) * per;
+        }
+        prev_mod = mod;
+    }
+    uchar r = signal_reason(sat, bg, mod, full, prm[5], prm[6]);
+    if (r == R_VALID && inconsistent)
+        r = R_UNWRAP;
+    if (r == R_VALID && (x < -0.5f || x > extent - 0.5f))
+        r = R_OUTSIDE;
+    coord[i] = r == R_VALID ? x : NAN;
+    modulation[i] = mod;
+    reason[i] = r;
+}
+#endif

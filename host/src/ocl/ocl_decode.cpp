@@ -5,6 +5,8 @@
 #include "core/error.hpp"
 #include "decode/phase.hpp"
 
+#include <sstream>
+#include <string>
 #include <vector>
 
 namespace fringe::ocl {
@@ -120,7 +122,7 @@ void arg_mem(cl_kernel k, cl_uint i, const Buffer &b) {
 void launch(Runtime &rt, cl_kernel k, int npix) {
     const size_t local = 64;
     const size_t global = (static_cast<size_t>(npix) + local - 1) / local * local;
-    check(clEnqueueNDRangeKernel(rt.queue(), k, 1, nullptr, &global, nullptr, 0, nullptr, nullptr),
+    check(clEnqueueNDRangeKernel(rt.queue(), k, 1, nullptr, &global, &local, 0, nullptr, nullptr),
           "clEnqueueNDRangeKernel");
 }
 
@@ -184,6 +186,46 @@ void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &fr
     make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
     PhaseOutputs o;
     alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, aux, o);
+    bool all_linear = true;
+    for (const auto *l : lv)
+        all_linear &= decode::algorithm_is_linear(l->algorithm);
+    if (all_linear && !aux) {
+        // The layout as build-time constants: one program per layout, cached.
+        std::ostringstream d;
+        d.precision(9);
+        auto list = [&](const char *name, auto get, size_t count) {
+            d << " -D" << name << "=";
+            for (size_t j = 0; j < count; ++j)
+                d << (j ? "," : "") << get(j);
+        };
+        d << "-DPSP_T=" << (fb.is16 ? "ushort" : "uchar") << " -DPSP_NLEV=" << lv.size();
+        // Hexadecimal float literals: exact, and valid for every value including 0.
+        auto hex = [](float v) {
+            std::ostringstream h;
+            h << std::hexfloat << v << "f";
+            return h.str();
+        };
+        auto first = [&](size_t j) { return std::to_string(lv[j]->first_frame); };
+        auto steps = [&](size_t j) { return std::to_string(lv[j]->steps); };
+        auto period = [&](size_t j) { return hex(t.periods[j]); };
+        auto coef = [&](size_t j) { return hex(t.coef[j]); };
+        list("PSP_FIRST", first, lv.size());
+        list("PSP_STEPS", steps, lv.size());
+        list("PSP_PERIODS", period, lv.size());
+        list("PSP_COEFS", coef, t.coef.size());
+        cl_kernel k = rt.specialized_kernel(d.str(), "psp_fixed");
+        arg_mem(k, 0, fb.buf);
+        arg(k, 1, static_cast<cl_int>(fb.npix));
+        arg_mem(k, 2, bprm);
+        arg_mem(k, 3, bratio);
+        arg_mem(k, 4, o.coord);
+        arg_mem(k, 5, o.mod);
+        arg_mem(k, 6, o.reason);
+        launch(rt, k, fb.npix);
+        sync_outputs(rt, o, coord, modulation, phase, mean, reason);
+        check(clFinish(rt.queue()), "clFinish");
+        return;
+    }
     cl_kernel k = rt.kernel("psp_decode");
     arg_mem(k, 0, fb.buf);
     arg(k, 1, static_cast<cl_int>(fb.is16));

@@ -118,9 +118,16 @@ bool Runtime::init(std::string *why) {
     queue_ = clCreateCommandQueue(ctx_, device_, 0, &err);
     check(err, "clCreateCommandQueue");
 
+    program_ = build("", &origin_);
+    return true;
+}
+
+cl_program Runtime::build(const std::string &defines, std::string *origin) {
+    cl_int err = CL_SUCCESS;
     const std::string src = fringe_cl_decode;
+    const std::string options = std::string(kBuildOptions) + (defines.empty() ? "" : " ") + defines;
     const std::string key_text =
-        src + "|" + kBuildOptions + "|" + platform_info(platform_, CL_PLATFORM_NAME) + "|" +
+        src + "|" + options + "|" + platform_info(platform_, CL_PLATFORM_NAME) + "|" +
         platform_info(platform_, CL_PLATFORM_VERSION) + "|" + device_name_ + "|" +
         device_info(device_, CL_DEVICE_VERSION) + "|" + device_info(device_, CL_DRIVER_VERSION);
     char keybuf[32];
@@ -129,7 +136,7 @@ bool Runtime::init(std::string *why) {
     const auto dir = cache_dir();
     const auto bin_path =
         dir.empty() ? std::filesystem::path() : dir / (std::string(keybuf) + ".bin");
-
+    cl_program program = nullptr;
     // Cached binary first.
     if (!bin_path.empty()) {
         std::ifstream in(bin_path, std::ios::binary);
@@ -143,34 +150,36 @@ bool Runtime::init(std::string *why) {
                                           : clCreateProgramWithBinary(ctx_, 1, &device_, &len, &ptr,
                                                                       &status, &err);
             if (prog && err == CL_SUCCESS && status == CL_SUCCESS &&
-                clBuildProgram(prog, 1, &device_, kBuildOptions, nullptr, nullptr) == CL_SUCCESS) {
-                program_ = prog;
-                origin_ = "cache";
+                clBuildProgram(prog, 1, &device_, options.c_str(), nullptr, nullptr) ==
+                    CL_SUCCESS) {
+                program = prog;
+                *origin = "cache";
             } else if (prog) {
                 clReleaseProgram(prog);
             }
         }
     }
-    if (!program_) {
+    if (!program) {
         const char *s = src.c_str();
-        program_ = clCreateProgramWithSource(ctx_, 1, &s, nullptr, &err);
+        program = clCreateProgramWithSource(ctx_, 1, &s, nullptr, &err);
         check(err, "clCreateProgramWithSource");
-        if (clBuildProgram(program_, 1, &device_, kBuildOptions, nullptr, nullptr) != CL_SUCCESS) {
+        if (clBuildProgram(program, 1, &device_, options.c_str(), nullptr, nullptr) != CL_SUCCESS) {
             size_t n = 0;
-            clGetProgramBuildInfo(program_, device_, CL_PROGRAM_BUILD_LOG, 0, nullptr, &n);
+            clGetProgramBuildInfo(program, device_, CL_PROGRAM_BUILD_LOG, 0, nullptr, &n);
             std::string log(n, '\0');
-            clGetProgramBuildInfo(program_, device_, CL_PROGRAM_BUILD_LOG, n, log.data(), nullptr);
+            clGetProgramBuildInfo(program, device_, CL_PROGRAM_BUILD_LOG, n, log.data(), nullptr);
+            clReleaseProgram(program);
             throw Error("OpenCL: building the decode kernels failed: " + log);
         }
-        origin_ = "built";
+        *origin = "built";
         size_t bsize = 0;
         if (!bin_path.empty() &&
-            clGetProgramInfo(program_, CL_PROGRAM_BINARY_SIZES, sizeof bsize, &bsize, nullptr) ==
+            clGetProgramInfo(program, CL_PROGRAM_BINARY_SIZES, sizeof bsize, &bsize, nullptr) ==
                 CL_SUCCESS &&
             bsize > 0) {
             std::vector<unsigned char> bin(bsize);
             unsigned char *ptr = bin.data();
-            if (clGetProgramInfo(program_, CL_PROGRAM_BINARIES, sizeof ptr, &ptr, nullptr) ==
+            if (clGetProgramInfo(program, CL_PROGRAM_BINARIES, sizeof ptr, &ptr, nullptr) ==
                 CL_SUCCESS) {
                 std::error_code ec;
                 std::filesystem::create_directories(dir, ec);
@@ -187,10 +196,27 @@ bool Runtime::init(std::string *why) {
             }
         }
     }
-    return true;
+    return program;
+}
+
+cl_kernel Runtime::specialized_kernel(const std::string &defines, const char *name) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const std::string key = defines + "#" + name;
+    for (const auto &k : special_)
+        if (k.name == key)
+            return k.k;
+    std::string origin;
+    cl_program prog = build(defines, &origin);
+    cl_int err = CL_SUCCESS;
+    cl_kernel k = clCreateKernel(prog, name, &err);
+    check(err, name);
+    special_.push_back({key, k});
+    special_programs_.push_back(prog);
+    return k;
 }
 
 cl_kernel Runtime::kernel(const char *name) {
+    std::lock_guard<std::mutex> lock(mutex_);
     for (const auto &k : kernels_)
         if (k.name == name)
             return k.k;
@@ -204,6 +230,10 @@ cl_kernel Runtime::kernel(const char *name) {
 Runtime::~Runtime() {
     for (auto &k : kernels_)
         clReleaseKernel(k.k);
+    for (auto &k : special_)
+        clReleaseKernel(k.k);
+    for (auto p : special_programs_)
+        clReleaseProgram(p);
     if (program_)
         clReleaseProgram(program_);
     if (queue_)
