@@ -219,43 +219,57 @@ cv::Point2d undistort_point(const Intrinsics &in, cv::Point2d pixel) {
         return {nan, nan};
     const double fx = in.K(0, 0), fy = in.K(1, 1), cx = in.K(0, 2), cy = in.K(1, 2);
     const double xd = (pixel.x - cx) / fx, yd = (pixel.y - cy) / fy;
-    // Fixed-point start (OpenCV's scheme), then Newton on distort(x, y) = (xd, yd).
+    // Newton on distort(x, y) = (xd, yd). A root only counts where the model is
+    // orientation-preserving (Jacobian determinant > 0): beyond the fold of a strong radial
+    // term other, unphysical roots exist.
+    auto newton = [&](double x, double y, cv::Point2d &out) {
+        for (int i = 0; i < 50; ++i) {
+            double ex, ey, J[4];
+            distort(in.dist, x, y, ex, ey, J);
+            const double rx = ex - xd, ry = ey - yd;
+            const double det = J[0] * J[3] - J[1] * J[2];
+            if (!(det > 1e-300))
+                return false;
+            if (std::fabs(rx * fx) < 1e-11 && std::fabs(ry * fy) < 1e-11) {
+                out = {x, y};
+                return true;
+            }
+            const double dx = (J[3] * rx - J[1] * ry) / det;
+            const double dy = (-J[2] * rx + J[0] * ry) / det;
+            x -= dx;
+            y -= dy;
+            if (!std::isfinite(x) || !std::isfinite(y))
+                return false;
+            if (std::fabs(dx) < 1e-16 * (1 + std::fabs(x)) &&
+                std::fabs(dy) < 1e-16 * (1 + std::fabs(y))) {
+                // Stalled at rounding level: accept when the residual is within 1e-9 px.
+                distort(in.dist, x, y, ex, ey, J);
+                if (std::fabs((ex - xd) * fx) < 1e-9 && std::fabs((ey - yd) * fy) < 1e-9 &&
+                    J[0] * J[3] - J[1] * J[2] > 0) {
+                    out = {x, y};
+                    return true;
+                }
+                return false;
+            }
+        }
+        return false;
+    };
+    cv::Point2d out;
+    if (newton(xd, yd, out))
+        return out;
+    // Fallback: a few fixed-point steps (OpenCV's scheme) for a better start.
     double x = xd, y = yd;
-    for (int i = 0; i < 5; ++i) {
+    for (int i = 0; i < 20; ++i) {
         double ex, ey;
         distort(in.dist, x, y, ex, ey, nullptr);
-        double nx = x + (xd - ex), ny = y + (yd - ey);
+        const double nx = x + (xd - ex), ny = y + (yd - ey);
         if (!std::isfinite(nx) || !std::isfinite(ny))
             break;
         x = nx;
         y = ny;
     }
-    if (!std::isfinite(x) || !std::isfinite(y))
-        x = xd, y = yd;
-    for (int i = 0; i < 50; ++i) {
-        double ex, ey, J[4];
-        distort(in.dist, x, y, ex, ey, J);
-        const double rx = ex - xd, ry = ey - yd;
-        // Residual in pixels below 1e-12 px: done.
-        if (std::fabs(rx * fx) < 1e-12 && std::fabs(ry * fy) < 1e-12)
-            return {x, y};
-        const double det = J[0] * J[3] - J[1] * J[2];
-        if (!(std::fabs(det) > 1e-300))
-            break;
-        const double dx = (J[3] * rx - J[1] * ry) / det;
-        const double dy = (-J[2] * rx + J[0] * ry) / det;
-        x -= dx;
-        y -= dy;
-        if (!std::isfinite(x) || !std::isfinite(y))
-            break;
-        if (std::fabs(dx) < 1e-16 * (1 + std::fabs(x)) &&
-            std::fabs(dy) < 1e-16 * (1 + std::fabs(y)))
-            break;
-    }
-    double ex, ey;
-    distort(in.dist, x, y, ex, ey, nullptr);
-    if (std::isfinite(ex) && std::fabs((ex - xd) * fx) < 1e-9 && std::fabs((ey - yd) * fy) < 1e-9)
-        return {x, y};
+    if (std::isfinite(x) && std::isfinite(y) && newton(x, y, out))
+        return out;
     return {nan, nan}; // outside the invertible region of the distortion model
 }
 
