@@ -25,7 +25,8 @@ PKG_CONFIG := PKG_CONFIG_SYSROOT_DIR=$(ARM64_SYSROOT) \
 
 # A cross build without its sysroot or compilers would fail later with a confusing missing-header
 # error; say what to run instead. (Only for goals that compile; `clean` and friends need neither.)
-ARM64_NO_CHECK_GOALS := clean format format-check sysroot-arm64 toolchain-arm64
+ARM64_NO_CHECK_GOALS := clean format format-check toolchain-arm64 sysroot-arm64 host-arm64 \
+                        native-cli-arm64 test-arm64 package-arm64 bench-arm64 clean-arm64
 ifneq ($(filter-out $(ARM64_NO_CHECK_GOALS),$(or $(MAKECMDGOALS),all)),)
 ifeq ($(wildcard $(ARM64_SYSROOT)/.fringe-sysroot-stamp),)
 $(error ARCH=arm64: no sysroot at $(ARM64_SYSROOT); run `make sysroot-arm64` first)
