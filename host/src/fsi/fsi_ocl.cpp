@@ -185,8 +185,15 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     std::vector<cl_float2> dummy(1, cl_float2{{0, 0}});
 
     Mem coef, srcb, twxb, twyb, lineb, coarseb, cellsb, outb;
-    coef.m = sp.bits == 8 ? buffer(rt->ctx, sp.c16.size() * 2, sp.c16.data(), true)
-                          : buffer(rt->ctx, sp.c32.size() * 4, sp.c32.data(), true);
+    {
+        // The coefficients are the bulk of the memory: use them in place, no device copy.
+        const void *host = sp.bits == 8 ? static_cast<const void *>(sp.c16.data())
+                                        : static_cast<const void *>(sp.c32.data());
+        const size_t bytes = sp.bits == 8 ? sp.c16.size() * 2 : sp.c32.size() * 4;
+        coef.m = clCreateBuffer(rt->ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes,
+                                const_cast<void *>(host), &err);
+        check(err, "clCreateBuffer");
+    }
     srcb.m = buffer(rt->ctx, src.size() * sizeof(cl_int4), src.data(), true);
     twxb.m = buffer(rt->ctx, twx.size() * sizeof(cl_float2), twx.data(), true);
     twyb.m = buffer(rt->ctx, twy.size() * sizeof(cl_float2), twy.data(), true);
