@@ -9,9 +9,11 @@
  *     }
  *
  * Upcalls (interrupt or thread context; they only post to lock-free single-producer queues
- * and return at once): all core_isr_* calls of one port must come from one priority level
- * (or from thread context with that level masked), because each queue has one producer.
- * A full queue is counted and reported by the core, never blocks.
+ * and return at once). There are two queues, each with one producer: core_isr_rx() feeds the
+ * byte queue, and may be called from its own priority level (the USB or USART interrupt);
+ * core_isr_alarm(), core_isr_edge(), core_isr_tx_ready() and core_isr_link_down() feed the
+ * event queue and must all come from one priority level (or from thread context with that
+ * level masked). A full queue is counted and reported by the core, never blocks.
  */
 #ifndef FRINGE_HAL_PORT_H
 #define FRINGE_HAL_PORT_H
