@@ -7,6 +7,7 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <cstdlib>
 #include <cstring>
 #include <deque>
 #include <mutex>
@@ -23,6 +24,9 @@ libcamera::CameraManager &manager() {
     static std::mutex m;
     std::lock_guard<std::mutex> lk(m);
     if (!cm) {
+        // libcamera logs INFO/WARN lines to stderr by default; keep its errors only unless
+        // the user asked for more.
+        ::setenv("LIBCAMERA_LOG_LEVELS", "*:ERROR", 0);
         auto c = std::make_unique<libcamera::CameraManager>();
         if (c->start() != 0)
             throw Error("libcamera: the camera manager failed to start");
