@@ -130,11 +130,22 @@ static void unlock(void) {
     FLASH_SR = FLASH_SR_ERRORS; /* clear old error flags (write 1) */
 }
 
+/* The ART caches may still hold what the sector contained before an erase or a write. */
+static void flush_caches(void) {
+    uint32_t acr = FLASH_ACR;
+    uint32_t off = acr & ~(FLASH_ACR_DCEN | FLASH_ACR_ICEN);
+    FLASH_ACR = off;
+    FLASH_ACR = off | FLASH_ACR_DCRST | FLASH_ACR_ICRST;
+    FLASH_ACR = off;
+    FLASH_ACR = acr;
+}
+
 static bool erase_all(void) {
     hal_irq_state_t s = hal_critical_enter();
     unlock();
     bool ok = ram_erase(FLASH_CR_PSIZE_X32 | FLASH_CR_SER | (NV_SECTOR << FLASH_CR_SNB_SHIFT));
     FLASH_CR = FLASH_CR_LOCK;
+    flush_caches();
     hal_critical_exit(s);
     return ok;
 }
@@ -144,6 +155,7 @@ static bool program_words(uint32_t addr, const uint32_t *w, uint32_t count) {
     unlock();
     bool ok = ram_program((volatile uint32_t *)(uintptr_t)addr, w, count);
     FLASH_CR = FLASH_CR_LOCK;
+    flush_caches();
     hal_critical_exit(s);
     return ok;
 }

@@ -96,6 +96,8 @@
 #define FLASH_ACR_PRFTEN (1u << 8)
 #define FLASH_ACR_ICEN (1u << 9)
 #define FLASH_ACR_DCEN (1u << 10)
+#define FLASH_ACR_ICRST (1u << 11) /* write only while ICEN = 0 */
+#define FLASH_ACR_DCRST (1u << 12) /* write only while DCEN = 0 */
 
 /* ---- GPIO ---------------------------------------------------------------------------------- */
 #define GPIO_MODER(base) REG32((base) + 0x00u)
