@@ -10,6 +10,8 @@
 #  - PoCL links each compiled kernel with an external `ld`: tests/arm64/pocl-bin/ld, the host's
 #    aarch64 cross linker pointed at the sysroot.
 # PoCL's kernel cache goes to POCL_CACHE_DIR (default build/arm64/pocl-cache).
+# FRINGE_QEMU_PLUGIN, when set, is passed to qemu as -plugin (e.g. the instruction counter
+# tests/arm64/insn_count.c, see estimate-pi5.sh).
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 repo=$(cd "$here/../.." && pwd)
@@ -33,7 +35,9 @@ command -v qemu-aarch64 >/dev/null || {
 }
 cache=${POCL_CACHE_DIR:-$repo/build/arm64/pocl-cache}
 mkdir -p "$cache"
-exec qemu-aarch64 -L "$sysroot" \
+plugin=()
+[ -n "${FRINGE_QEMU_PLUGIN:-}" ] && plugin=(-plugin "$FRINGE_QEMU_PLUGIN")
+exec qemu-aarch64 "${plugin[@]+"${plugin[@]}"}" -L "$sysroot" \
     -E "LD_LIBRARY_PATH=$sysroot/usr/lib/aarch64-linux-gnu:$sysroot/lib/aarch64-linux-gnu" \
     -E "PATH=$here/pocl-bin:/usr/bin:/bin" \
     -E "FRINGE_ARM64_SYSROOT=$sysroot" \
