@@ -150,7 +150,7 @@ void check(const Metrics &m, double diam_tol, double rms, double coverage, doubl
                  worst);
 }
 
-Metrics g_psp; // psp default, no gamma: the reference of the gamma test
+Metrics g_psp, g_gray, g_gray_psp, g_het; // gamma-free figures: references of the gamma test
 
 void psp_default_meets_the_spec(void **) {
     g_psp = run(psp_default(), 1.0, "psp default");
@@ -159,18 +159,21 @@ void psp_default_meets_the_spec(void **) {
 
 void gray_meets_its_bound(void **) {
     const Metrics m = run(patterns::make_gray(1280, 720, patterns::GrayOptions{}), 1.0, "gray");
+    g_gray = m;
     check(m, 0.1, 0.25, 0.90, 1.5, "gray");
 }
 
 void gray_psp_meets_its_bound(void **) {
     const Metrics m =
         run(patterns::make_gray_psp(1280, 720, patterns::GrayPspOptions{}, {}), 1.0, "gray-psp");
+    g_gray_psp = m;
     check(m, 0.02, 0.03, 0.95, 0.5, "gray-psp");
 }
 
 void heterodyne_meets_its_bound(void **) {
     const Metrics m = run(patterns::make_heterodyne(1280, 720, patterns::HeterodyneOptions{}, {}),
                           1.0, "heterodyne");
+    g_het = m;
     check(m, 0.02, 0.03, 0.95, 0.5, "heterodyne");
 }
 
@@ -192,6 +195,35 @@ void gamma_compensation_restores_psp(void **) {
     assert_true(raw.rms_sphere > comp.rms_sphere);
 }
 
+void gamma_degradation_of_the_other_methods(void **) {
+    // Binary Gray codes do not depend on the projector response; the phase methods do, and the
+    // compensation brings each back within 2x of its gamma-free figure.
+    const Metrics gray = run(patterns::make_gray(1280, 720, patterns::GrayOptions{}), 2.2, "gray");
+    if (!(gray.rms_sphere <= 1.1 * g_gray.rms_sphere && gray.coverage >= 0.9))
+        fail_msg("gray under gamma 2.2: RMS %.4f (gamma-free %.4f)", gray.rms_sphere,
+                 g_gray.rms_sphere);
+    const auto g22 = patterns::gamma_compensation(2.2);
+    struct Case {
+        const char *name;
+        patterns::PatternSet raw, comp;
+        const Metrics *ref;
+    };
+    const Case cases[] = {
+        {"gray-psp", patterns::make_gray_psp(1280, 720, {}, {}),
+         patterns::make_gray_psp(1280, 720, {}, g22), &g_gray_psp},
+        {"heterodyne", patterns::make_heterodyne(1280, 720, {}, {}),
+         patterns::make_heterodyne(1280, 720, {}, g22), &g_het},
+    };
+    for (const auto &c : cases) {
+        const Metrics raw = run(c.raw, 2.2, (std::string(c.name) + ", uncompensated").c_str());
+        const Metrics comp = run(c.comp, 2.2, (std::string(c.name) + ", --gamma 2.2").c_str());
+        if (!(comp.rms_sphere <= 2 * c.ref->rms_sphere && comp.coverage >= 0.95))
+            fail_msg("%s compensated: RMS %.4f vs %.4f gamma-free, coverage %.3f", c.name,
+                     comp.rms_sphere, c.ref->rms_sphere, comp.coverage);
+        (void)raw;
+    }
+}
+
 } // namespace
 
 int main() {
@@ -202,6 +234,7 @@ int main() {
         cmocka_unit_test(heterodyne_meets_its_bound),
         cmocka_unit_test(ftp_meets_its_bound),
         cmocka_unit_test(gamma_compensation_restores_psp),
+        cmocka_unit_test(gamma_degradation_of_the_other_methods),
     };
     return cmocka_run_group_tests_name("accuracy", tests, nullptr, nullptr);
 }
