@@ -24,6 +24,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -126,7 +127,7 @@ const std::vector<PoseSpec> &poses() {
         {0, 38, 0, 6, 0, 300},       {0, -38, 0, -6, 0, 300},   {25, 25, 10, -14, -9, 285},
         {-25, 25, -10, 14, 9, 315},  {25, -25, 5, 14, -9, 290}, {-25, -25, -5, -14, 9, 310},
         {15, 0, 25, 0, 4, 290},      {0, 15, -25, -10, 0, 325}, {40, 15, 0, 5, -5, 300},
-        {-15, -40, 0, 8, 5, 295},    {15, 35, 15, -8, -6, 305}, {-32, 12, 30, -12, 8, 290},
+        {-15, -40, 0, 8, 5, 295},    {15, 35, 15, -8, -6, 305}, {-30, 12, 28, -8, 5, 300},
         {10, -12, -30, 12, -8, 320},
     };
     return p;
@@ -339,6 +340,305 @@ void test_sphere_with_recovered_calibration(void **) {
     assert_true(std::fabs(d_rec - 2 * render::kStandardSphereRadius) < 0.03);
 }
 
+// ---- synthetic correspondences: conventions without rendering ----------------------------------
+
+// Exact projections of the board through a rig for the given poses.
+std::vector<calib::ViewData> synthetic_views(const geometry::Calibration &rig,
+                                             const std::vector<PoseSpec> &ps) {
+    std::vector<calib::ViewData> out;
+    for (size_t i = 0; i < ps.size(); ++i) {
+        const render::Pose pose = board_pose(ps[i]);
+        calib::ViewData v;
+        v.name = "syn" + std::to_string(i);
+        v.camera_size = cv::Size(rig.camera.width, rig.camera.height);
+        for (int id = 0; id < board().corner_count(); ++id) {
+            const cv::Point3f o = calib::board_corner(board(), id);
+            const cv::Vec3d X = pose.t + pose.R * cv::Vec3d(o.x, o.y, o.z);
+            const cv::Point2d c = geometry::project_point(rig.camera, cv::Point3d(X));
+            const cv::Vec3d Xp = rig.R * X + rig.T;
+            const cv::Point2d q = geometry::project_point(rig.projector, cv::Point3d(Xp));
+            v.board.image.emplace_back(static_cast<float>(c.x), static_cast<float>(c.y));
+            v.board.ids.push_back(id);
+            v.projector.emplace_back(static_cast<float>(q.x), static_cast<float>(q.y));
+        }
+        v.projector_corners = board().corner_count();
+        out.push_back(v);
+    }
+    return out;
+}
+
+void test_synthetic_exact(void **) {
+    const auto views = synthetic_views(g->truth, poses());
+    const auto r = calib::calibrate_views(views, board(), cv::Size(1280, 720));
+    const auto &e = r.calib, &t = g->truth;
+    // float corner coordinates limit the agreement
+    for (int i = 0; i < 3; ++i)
+        for (int j = 0; j < 3; ++j) {
+            assert_true(std::fabs(e.camera.K(i, j) - t.camera.K(i, j)) < 0.05);
+            assert_true(std::fabs(e.projector.K(i, j) - t.projector.K(i, j)) < 0.05);
+        }
+    assert_true(rotation_angle_deg(e.R, t.R) < 1e-3);
+    assert_true(cv::norm(e.T - t.T) < 0.01);
+    for (int k = 0; k < 4; ++k) {
+        assert_true(std::fabs(e.camera.dist[k] - t.camera.dist[k]) < 1e-3);
+        assert_true(std::fabs(e.projector.dist[k] - t.projector.dist[k]) < 1e-3);
+    }
+    assert_true(r.camera_rms < 0.01 && r.projector_rms < 0.01);
+}
+
+void expect_error(const std::function<void()> &fn, const std::vector<std::string> &parts) {
+    try {
+        fn();
+    } catch (const Error &e) {
+        const std::string m = e.what();
+        for (const auto &p : parts) {
+            if (m.find(p) == std::string::npos)
+                std::fprintf(stderr, "message '%s' lacks '%s'\n", m.c_str(), p.c_str());
+            assert_true(m.find(p) != std::string::npos);
+        }
+        return;
+    }
+    fail_msg("no error thrown");
+}
+
+void test_degenerate_poses(void **) {
+    // Parallel boards at different places: the focal length is not observable.
+    const std::vector<PoseSpec> ps = {{20, 10, 0, 0, 0, 300},
+                                      {20, 10, 0, -10, 5, 280},
+                                      {20, 10, 0, 10, -5, 320},
+                                      {20, 10, 0, 5, 8, 300}};
+    const auto views = synthetic_views(g->truth, ps);
+    expect_error([&] { calib::calibrate_views(views, board(), cv::Size(1280, 720)); },
+                 {"degenerate poses", "syn0", "syn3", "tilt the board"});
+}
+
+void test_too_few_views(void **) {
+    std::vector<calib::ViewData> views(g->views.begin(), g->views.begin() + 2);
+    calib::ViewData bad = g->views[2];
+    bad.name = "blank";
+    bad.rejected = "board not found in the white frame frame_0000.png";
+    views.push_back(bad);
+    expect_error([&] { calib::calibrate_views(views, board(), cv::Size(1280, 720)); },
+                 {"too few usable views: 2 of 3", "view blank: board not found"});
+}
+
+void test_board_not_found(void **) {
+    io::FrameStack st = g->frames[0];
+    st.frames[static_cast<size_t>(calib_set().white_frame)] =
+        cv::Mat(st.frames[0].size(), CV_8U, cv::Scalar(128));
+    const auto v = calib::process_view("grey", st, calib_set(), board(), {});
+    assert_false(v.rejected.empty());
+    assert_true(v.rejected.find("board not found in the white frame frame_0000.png") !=
+                std::string::npos);
+}
+
+void test_decode_failure(void **) {
+    // The projector never showed the patterns: every frame is the white one.
+    io::FrameStack st = g->frames[0];
+    for (auto &f : st.frames)
+        f = st.frames[static_cast<size_t>(calib_set().white_frame)].clone();
+    const auto v = calib::process_view("frozen", st, calib_set(), board(), {});
+    std::fprintf(stderr, "frozen projector: %s\n", v.rejected.c_str());
+    assert_true(v.rejected.find("decode failed") != std::string::npos);
+}
+
+void test_outlier_view_rejected(void **) {
+    // One view whose projector corners are shifted by 3 px (a bumped projector).
+    auto views = g->views;
+    for (auto &q : views[4].projector)
+        q.x += 3.0f;
+    const auto r = calib::calibrate_views(views, board(), cv::Size(1280, 720));
+    assert_false(r.views[4].used);
+    assert_true(r.views[4].reason.find("outlier") != std::string::npos);
+    int used = 0;
+    for (const auto &v : r.views)
+        used += v.used;
+    int usable = 0;
+    for (const auto &v : views)
+        usable += v.rejected.empty();
+    assert_int_equal(used, usable - 1);
+}
+
+void test_check_pose(void **) {
+    const auto first = calib::check_pose(g->frames[0], calib_set(), board(), {});
+    std::fprintf(stderr, "pose 1: %s\n", first.message.c_str());
+    assert_true(first.found);
+    assert_true(first.adds_information);
+    assert_true(std::fabs(first.pose.normal[2] + 1) < 0.01); // fronto-parallel
+    const auto again = calib::check_pose(g->frames[0], calib_set(), board(), {first.pose});
+    std::fprintf(stderr, "same pose: %s\n", again.message.c_str());
+    assert_true(again.found);
+    assert_false(again.adds_information);
+    assert_true(again.message.find("too close to pose 1") != std::string::npos);
+    const auto tilted = calib::check_pose(g->frames[1], calib_set(), board(), {first.pose});
+    std::fprintf(stderr, "tilted pose: %s\n", tilted.message.c_str());
+    assert_true(tilted.found);
+    assert_true(tilted.adds_information);
+    // The estimated tilt of pose 1 (38 degrees about x).
+    const double tilt = std::acos(-tilted.pose.normal[2]) * 180 / kPi;
+    assert_true(std::fabs(tilt - 38) < 4);
+    io::FrameStack blank = g->frames[0];
+    blank.frames[0] = cv::Mat(blank.frames[0].size(), CV_8U, cv::Scalar(40));
+    const auto none = calib::check_pose(blank, calib_set(), board(), {first.pose});
+    assert_false(none.found);
+    assert_false(none.adds_information);
+    assert_true(none.message.find("board not found") != std::string::npos);
+}
+
+// ---- files and command line --------------------------------------------------------------------
+
+int run_cli(int (*fn)(int, char **), std::vector<std::string> args) {
+    std::vector<char *> argv;
+    for (auto &a : args)
+        argv.push_back(a.data());
+    try {
+        return fn(static_cast<int>(argv.size()), argv.data());
+    } catch (const Error &e) {
+        std::fprintf(stderr, "cli error: %s\n", e.what());
+        return 1;
+    }
+}
+
+std::string read_file(const std::string &p) {
+    std::ifstream in(p);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+}
+
+void test_cli_round_trip(void **) {
+    const std::string pat = g_dir + "/pat", views = g_dir + "/views", out = g_dir + "/out";
+    assert_int_equal(run_cli(calib::patterns_main, {"patterns", "--method", "calib", "--projector",
+                                                    "1280x720", "--out", pat}),
+                     0);
+    const auto set = calib::load_calib_set(pat);
+    assert_int_equal(static_cast<int>(set.files.size()),
+                     static_cast<int>(calib_set().files.size()));
+    const std::vector<size_t> pick = {0, 1, 2, 3, 4, 5, 6};
+    for (size_t i : pick)
+        io::write_frames(views + "/pose" + std::to_string(10 + i), g->frames[i].frames);
+    // A pose whose board is out of view and one with a frame missing.
+    std::vector<cv::Mat> grey(g->frames[0].frames.size(),
+                              cv::Mat(g->frames[0].size(), CV_8U, cv::Scalar(90)));
+    io::write_frames(views + "/pose90_empty", grey);
+    io::write_frames(views + "/pose91_short", std::vector<cv::Mat>(g->frames[1].frames.begin(),
+                                                                   g->frames[1].frames.end() - 1));
+    fs::create_directories(out);
+    assert_int_equal(
+        run_cli(calib::calibrate_main, {"calibrate", "--board", "checker:11x8:6", "--patterns", pat,
+                                        "--views", views, "--out", out + "/calib.yml"}),
+        0);
+    const auto c = geometry::load_calibration(out + "/calib.yml");
+    assert_true(std::fabs(c.camera.K(0, 0) - g->truth.camera.K(0, 0)) < 0.01 * 1750);
+    assert_true(std::fabs(cv::norm(c.T) - cv::norm(g->truth.T)) < 0.5);
+    const auto rep = nlohmann::json::parse(read_file(out + "/calib_report.json"));
+    assert_int_equal(rep["views"].size(), pick.size() + 2);
+    assert_int_equal(rep["views_used"].get<int>(), static_cast<int>(pick.size()));
+    assert_int_equal(rep["rejected"].size(), 2);
+    assert_string_equal(rep["rejected"][0]["view"].get<std::string>().c_str(), "pose90_empty");
+    assert_true(rep["rejected"][0]["reason"].get<std::string>().find("board not found") !=
+                std::string::npos);
+    assert_true(rep["rejected"][1]["reason"].get<std::string>().find("frame_0039.png") !=
+                std::string::npos);
+    assert_true(rep["camera_rms_px"].get<double>() < 0.3);
+    const cv::Mat pic = cv::imread(out + "/calib_residuals.png", cv::IMREAD_UNCHANGED);
+    assert_false(pic.empty());
+    assert_int_equal(pic.rows, 480 + 24);
+    // Bad command lines: a clear error, no crash.
+    assert_int_equal(
+        run_cli(calib::calibrate_main, {"calibrate", "--board", "checker:11x8", "--patterns", pat,
+                                        "--views", views, "--out", out + "/c2.yml"}),
+        1);
+    assert_int_equal(
+        run_cli(calib::calibrate_main, {"calibrate", "--board", "checker:11x8:6", "--patterns",
+                                        views, "--views", views, "--out", out + "/c2.yml"}),
+        1);
+    assert_int_equal(run_cli(calib::calibrate_main, {"calibrate", "--bogus"}), 1);
+    assert_int_equal(run_cli(calib::patterns_main,
+                             {"patterns", "--method", "calib", "--projector", "12x", "--out", pat}),
+                     1);
+    expect_error(
+        [&] { calib::run_calibration(board(), pat, g_dir + "/nothing-here", out + "/c3.yml"); },
+        {"nothing-here", "not a directory"});
+}
+
+void test_manifests(void **) {
+    const std::string m = calib::calib_manifest_json(calib_set());
+    const auto back = calib::parse_calib_manifest(m, "m.json");
+    assert_int_equal(back.white_frame, calib_set().white_frame);
+    assert_int_equal(static_cast<int>(back.levels.size()), 2);
+    assert_int_equal(static_cast<int>(back.gray.size()), 2);
+    auto j = nlohmann::json::parse(m);
+    j["method"] = "gray-psp";
+    expect_error([&] { calib::parse_calib_manifest(j.dump(), "m.json"); },
+                 {"m.json", "method is \"gray-psp\""});
+    j = nlohmann::json::parse(m);
+    j["axes"] = "x";
+    expect_error([&] { calib::parse_calib_manifest(j.dump(), "m.json"); }, {"m.json"});
+    expect_error([&] { calib::parse_calib_manifest("{", "m.json"); }, {"m.json", "not valid JSON"});
+    j = nlohmann::json::parse(m);
+    j["patterns"].erase(0);
+    expect_error([&] { calib::parse_calib_manifest(j.dump(), "m.json"); }, {"m.json"});
+}
+
+void test_board_specs(void **) {
+    const auto b = calib::parse_board("charuco:7x5:10:7:4X4_50");
+    assert_true(b.kind == calib::BoardKind::Charuco);
+    assert_int_equal(b.cols, 7);
+    assert_string_equal(b.dictionary.c_str(), "DICT_4X4_50");
+    assert_string_equal(calib::board_to_string(b).c_str(), "charuco:7x5:10:7:DICT_4X4_50");
+    expect_error([] { calib::parse_board("checker:9x6"); }, {"checker:COLSxROWS:SQUARE_MM"});
+    expect_error([] { calib::parse_board("checker:9y6:5"); }, {"COLSxROWS"});
+    expect_error([] { calib::parse_board("checker:1x1:5"); }, {"COLSxROWS"});
+    expect_error([] { calib::parse_board("checker:9x6:-5"); }, {"SQUARE_MM"});
+    expect_error([] { calib::parse_board("checker:9x6:abc"); }, {"SQUARE_MM"});
+    expect_error([] { calib::parse_board("circles:9x6:5"); }, {"unknown board type"});
+    expect_error([] { calib::parse_board("charuco:7x5:10:12"); }, {"MARKER_MM must be smaller"});
+    expect_error([] { calib::parse_board("charuco:7x5:10:7:DICT_9X9_1"); }, {"unknown dictionary"});
+    expect_error([] { calib::parse_board("charuco:20x20:10:7:DICT_4X4_50"); },
+                 {"needs 220 markers"});
+}
+
+// A ChArUco board drawn, seen through a homography: every detected corner where it should be.
+void test_charuco_detection(void **) {
+    const auto b = calib::parse_board("charuco:7x5:10:7:DICT_4X4_50");
+    const double ppm = 8; // px per mm in the flat drawing
+    const double margin = 8;
+    const cv::Mat flat = calib::draw_board(b, ppm, margin);
+    // Board plane (mm) -> drawing pixels, then drawing -> camera image by a perspective warp.
+    const std::vector<cv::Point2f> src = {
+        {0, 0},
+        {static_cast<float>(flat.cols), 0},
+        {static_cast<float>(flat.cols), static_cast<float>(flat.rows)},
+        {0, static_cast<float>(flat.rows)}};
+    const std::vector<cv::Point2f> dst = {{80, 60}, {560, 90}, {590, 420}, {60, 400}};
+    const cv::Mat H = cv::getPerspectiveTransform(src, dst);
+    cv::Mat img;
+    cv::warpPerspective(flat, img, H, cv::Size(640, 480), cv::INTER_AREA, cv::BORDER_CONSTANT,
+                        cv::Scalar(255));
+    const auto d = calib::detect_board(b, img);
+    assert_true(d.found());
+    assert_int_equal(static_cast<int>(d.ids.size()), b.corner_count());
+    double worst = 0;
+    for (size_t k = 0; k < d.ids.size(); ++k) {
+        // Inner corner (i, j) is at (margin + (i + 1) s, margin + (j + 1) s) in the drawing
+        // (pixel edges at integers: subtract half a pixel for the centre convention).
+        const cv::Point3f o = calib::board_corner(b, d.ids[k]);
+        const cv::Point2d q((margin + b.square_mm + o.x) * ppm - 0.5,
+                            (margin + b.square_mm + o.y) * ppm - 0.5);
+        std::vector<cv::Point2d> in = {q}, outp;
+        cv::perspectiveTransform(in, outp, H);
+        worst = std::max(worst, cv::norm(outp[0] - cv::Point2d(d.image[k])));
+    }
+    std::fprintf(stderr, "charuco: %zu corners, worst error %.3f px\n", d.ids.size(), worst);
+    // ChArUco corners land within about a pixel (OpenCV's interpolation refines them less than
+    // the chessboard detector); a wrong id would be off by a whole square (> 40 px here).
+    assert_true(worst < 1.5);
+    // The same image read as the wrong dictionary: not found, and said so.
+    const auto wrong = calib::detect_board(calib::parse_board("charuco:7x5:10:7:DICT_6X6_50"), img);
+    assert_false(wrong.found());
+}
+
 } // namespace
 
 int main() {
@@ -348,6 +648,17 @@ int main() {
         cmocka_unit_test(test_pose),
         cmocka_unit_test(test_reprojection),
         cmocka_unit_test(test_sphere_with_recovered_calibration),
+        cmocka_unit_test(test_synthetic_exact),
+        cmocka_unit_test(test_degenerate_poses),
+        cmocka_unit_test(test_too_few_views),
+        cmocka_unit_test(test_board_not_found),
+        cmocka_unit_test(test_decode_failure),
+        cmocka_unit_test(test_outlier_view_rejected),
+        cmocka_unit_test(test_check_pose),
+        cmocka_unit_test(test_cli_round_trip),
+        cmocka_unit_test(test_manifests),
+        cmocka_unit_test(test_board_specs),
+        cmocka_unit_test(test_charuco_detection),
     };
     return cmocka_run_group_tests_name("calib", tests, setup, teardown);
 }

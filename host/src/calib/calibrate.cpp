@@ -235,9 +235,7 @@ CalibResult calibrate_once(const std::vector<ViewData> &views, const std::vector
         cv::calibrateCamera(obj_b, img_bp, proj_size, Kp, dp, rvp, tvp, dist_flags(p), crit);
     } catch (const cv::Exception &e) {
         throw Error("projector calibration failed (" + e.msg + ")");
-    } projector-only f %.2f %.2f c %.2f %.2f\n",
-            Kc.at<double>(0, 0), Kc.at<double>(1, 1), Kc.at<double>(0, 2), Kc.at<double>(1, 2),
-            Kp.at<double>(0, 0), Kp.at<double>(1, 1), Kp.at<double>(0, 2), Kp.at<double>(1, 2));
+    }
     cv::Mat R, T, E, F;
     int flags = dist_flags(p) |
                 (p.refine_intrinsics ? cv::CALIB_USE_INTRINSIC_GUESS : cv::CALIB_FIX_INTRINSIC);
