@@ -71,9 +71,19 @@ template <class F> bool throws_with(F f, const char *needle) {
 
 // ---- Ground truth ---------------------------------------------------------------------------
 
+// The standard scene on the standard rig, noiseless, ambient 0.05: built once, shared.
+const Renderer &standard_renderer() {
+    static const Renderer r = [] {
+        RenderOptions o = quiet();
+        o.ambient = 0.05;
+        return Renderer(sphere_on_plane(), standard_rig(), o);
+    }();
+    return r;
+}
+
 void test_truth_consistent(void **) {
     const geometry::Calibration c = standard_rig();
-    Renderer r(sphere_on_plane(), c, quiet());
+    const Renderer &r = standard_renderer();
     const GroundTruth &t = r.truth();
     int sphere = 0, plane = 0, checked = 0;
     double worst_proj = 0, worst_cam = 0, worst_shape = 0;
@@ -228,9 +238,7 @@ void test_flat_plane_intensity(void **) {
 
 void test_shadow_behind_sphere(void **) {
     const geometry::Calibration c = standard_rig();
-    RenderOptions o = quiet();
-    o.ambient = 0.05;
-    Renderer r(sphere_on_plane(), c, o);
+    const Renderer &r = standard_renderer();
     const GroundTruth &t = r.truth();
     const cv::Mat white = r.render_linear(cv::Mat(proj_size(c), CV_8U, cv::Scalar(255)));
     const cv::Vec3d Cp(geometry::projector_centre(c));
