@@ -11,8 +11,12 @@
 #include "port/stm32f4/timebase.h"
 
 /* The emulated CPU shares the host with other work: its reaction time to an alarm includes the
- * host's scheduling delays (milliseconds on a loaded machine), so the core acts this far ahead. */
-#define MIN_LEAD_TICKS 3000u
+ * host's scheduling delays, so the core acts 1 ms ahead (the smallest projector-slave delay it
+ * then accepts is 1 ms, too). */
+#define MIN_LEAD_TICKS 1000u
+/* Register reads take QEMU's global lock, which the USART's input path needs for every byte:
+ * between polls the idle loop computes without touching a register (a few microseconds). */
+#define IDLE_SPIN 2000u
 
 typedef struct {
     bool pending;
@@ -120,6 +124,8 @@ void timer_all_idle(void) {
 }
 
 void board_idle_poll(void) {
+    for (volatile uint32_t spin = 0; spin < IDLE_SPIN; spin++) {
+    }
     uint64_t now = hal_clock_now();
     for (unsigned l = 0; l < HAL_OUTPUT_COUNT; l++)
         if (pulses[l].pending && now >= pulses[l].end)
