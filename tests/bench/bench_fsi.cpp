@@ -18,12 +18,27 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 using namespace fringe;
 
 namespace {
+
+// CPU time of the whole process (all threads, OpenCL's included), ms: on a loaded machine the
+// wall time says little, CPU time / cores is what an idle machine would take.
+double cpu_ms() {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return (u.ru_utime.tv_sec + u.ru_stime.tv_sec) * 1e3 +
+           (u.ru_utime.tv_usec + u.ru_stime.tv_usec) / 1e3;
+}
+
+double load() {
+    double l[1] = {0};
+    return getloadavg(l, 1) == 1 ? l[0] : -1;
+}
 
 geometry::Calibration rig(cv::Size cam) {
     render::RigSpec rs;
@@ -74,14 +89,15 @@ void run_case(cv::Size cam, int p, bool reference) {
     const double push_ms = sw.elapsed_ms() - synth;
     const fsi::Spectra sp = acc.finish();
     sw.reset();
+    const double c0 = cpu_ms();
     const fsi::FsiResult res = fsi::decode(set, sp, calib, {}, decode::Device::Auto);
-    const double ocl_ms = sw.elapsed_ms();
+    const double ocl_ms = sw.elapsed_ms(), ocl_cpu = cpu_ms() - c0;
     long valid = 0;
     for (int y = 0; y < res.reason.rows; ++y)
         for (int x = 0; x < res.reason.cols; ++x)
             valid += res.reason.at<uchar>(y, x) == decode::kValid;
     std::printf("fsi-local %dx%d p=%2d: %5d patterns (seed's full-resolution FSI: %ld), "
-                "coefficients %.0f MB, accumulate %.0f ms, decode %.0f ms [",
+                "coefficients %.0f MB, accumulate %.0f ms, decode %.0f ms wall / %.0f ms cpu [",
                 cam.width, cam.height, p, set.total_frames(), 2L * 1280 * 720, sp.bytes() / 1e6,
                 push_ms, ocl_ms);
     for (const auto &st : res.times.stages)
@@ -104,9 +120,10 @@ void run_case(cv::Size cam, int p, bool reference) {
         g2.coarse = geo.coarse.rowRange(0, rows).clone();
         std::vector<fsi::Spot> spots;
         sw.reset();
+        const double r0 = cpu_ms();
         fsi::transform_reference(set, part, g2, {}, spots);
-        std::printf(", reference transform %.0f ms (extrapolated from %d rows)",
-                    sw.elapsed_ms() * cam.height / rows, rows);
+        std::printf(", reference transform %.0f ms wall / %.0f ms cpu (extrapolated from %d rows)",
+                    sw.elapsed_ms() * cam.height / rows, (cpu_ms() - r0) * cam.height / rows, rows);
     }
     std::printf(", peak RSS %ld MB\n", core::peak_rss_kib() / 1024);
     std::fflush(stdout);
@@ -142,11 +159,12 @@ void cli_case() {
     for (auto &s : a)
         av.push_back(s.data());
     core::Stopwatch sw;
+    const double c0 = cpu_ms();
     const int rc = fsi::decode_main(int(av.size()), av.data());
-    std::printf("CLI decode 640x480 p=16 (PNG frames read from disk): rc %d, %.0f ms wall; "
-                "report: %s/out/report.json\n",
-                rc, sw.elapsed_ms(), dir.c_str());
-    fs::remove_all(dir / "frames");
+    std::printf("CLI decode 640x480 p=16 (PNG frames read from disk): rc %d, %.0f ms wall, %.0f "
+                "ms cpu (all threads); machine load average %.1f\n",
+                rc, sw.elapsed_ms(), cpu_ms() - c0, load());
+    fs::remove_all(dir);
     std::fflush(stdout);
 }
 

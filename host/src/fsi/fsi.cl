@@ -1,4 +1,5 @@
-// Per camera pixel: inverse DFT of the accumulated spectrum (Hermitian half only), search of the
+// Per camera pixel: inverse DFT of the accumulated spectrum (Hermitian half; radix-2 FFTs for
+// power-of-two grids, direct sums otherwise), search of the
 // direct spot in the epipolar band and its subpixel location. The C++ reference is
 // host/src/fsi/decode.cpp (locate, transform_reference); keep the two in step.
 // Build options: -DGW=<grid width> -DGH=<grid height> -DCOEF_T=short|int -DLOCAL=0|1.
@@ -7,6 +8,38 @@
 #define EST_CENTROID 0
 #define EST_FLOOR_CENTROID 1
 #define EST_PARABOLIC 2
+
+#define POW2 (((GW & (GW - 1)) == 0) && ((GH & (GH - 1)) == 0))
+
+static float2 cmul(const float2 a, const float2 b) {
+    return (float2)(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x);
+}
+
+#if POW2
+// In-place radix-2 transform a(x) = sum_k a(k) exp(+j 2 pi k x / n); tw[k] = exp(+j 2 pi k / n).
+static void ifft(float2 *a, const int n, __global const float2 *tw) {
+    for (int i = 1, j = 0; i < n; ++i) {
+        int bit = n >> 1;
+        for (; j & bit; bit >>= 1)
+            j ^= bit;
+        j ^= bit;
+        if (i < j) {
+            const float2 t = a[i];
+            a[i] = a[j];
+            a[j] = t;
+        }
+    }
+    for (int len = 2; len <= n; len <<= 1) {
+        const int hl = len >> 1, step = n / len;
+        for (int b = 0; b < n; b += len)
+            for (int k = 0; k < hl; ++k) {
+                const float2 u = a[b + k], v = cmul(a[b + k + hl], tw[k * step]);
+                a[b + k] = u + v;
+                a[b + k + hl] = u - v;
+            }
+    }
+}
+#endif
 
 static float cell_value(const float *h, int bx, int by, int i, int j, int *ok) {
     int x = bx + i, y = by + j;
@@ -36,41 +69,61 @@ __kernel void fsi_transform(__global const COEF_T *coef, const int npix,
         return;
     float2 G[HALF * GW];
     float h[GW * GH];
-    // First stage: G(ky, x) = sum_kx H(ky, kx) exp(+j 2 pi kx x / GW), for ky in the half.
+    const float inv = 1.0f / (float)(GW * GH);
+    float total = 0.0f;
+    // First stage: G(ky, x) = sum_kx H(ky, kx) exp(+j 2 pi kx x / GW), for ky in the half
+    // (rows ky and GH - ky are conjugate, h is real).
     for (int ky = 0; ky < HALF; ++ky) {
-        float2 Hr[GW];
+        float2 *Hr = G + ky * GW;
         for (int kx = 0; kx < GW; ++kx) {
             const int4 s = src[ky * GW + kx];
             const float re = (float)coef[(size_t)s.x * npix + i];
             const float im = s.y >= 0 ? (float)s.z * (float)coef[(size_t)s.y * npix + i] : 0.0f;
             Hr[kx] = (float2)(re, im);
         }
+#if POW2
+        ifft(Hr, GW, twx);
+#else
+        float2 tmp[GW];
         for (int x = 0; x < GW; ++x) {
             float2 acc = (float2)(0.0f, 0.0f);
-            for (int kx = 0; kx < GW; ++kx) {
-                const float2 t = twx[(kx * x) % GW];
-                acc.x += Hr[kx].x * t.x - Hr[kx].y * t.y;
-                acc.y += Hr[kx].x * t.y + Hr[kx].y * t.x;
-            }
-            G[ky * GW + x] = acc;
+            for (int kx = 0; kx < GW; ++kx)
+                acc += cmul(Hr[kx], twx[(kx * x) % GW]);
+            tmp[x] = acc;
+        }
+        for (int x = 0; x < GW; ++x)
+            Hr[x] = tmp[x];
+#endif
+    }
+    // Second stage along y, real part only.
+#if POW2
+    for (int x = 0; x < GW; ++x) {
+        float2 col[GH];
+        for (int ky = 0; ky < HALF; ++ky)
+            col[ky] = G[ky * GW + x];
+        for (int ky = HALF; ky < GH; ++ky) {
+            const float2 g = G[(GH - ky) * GW + x];
+            col[ky] = (float2)(g.x, -g.y);
+        }
+        ifft(col, GH, twy);
+        for (int y = 0; y < GH; ++y) {
+            h[y * GW + x] = col[y].x * inv;
+            total += col[y].x * inv;
         }
     }
-    // Second stage, real part only: rows ky and GH - ky are conjugate.
-    const float inv = 1.0f / (float)(GW * GH);
-    float total = 0.0f;
+#else
     for (int y = 0; y < GH; ++y) {
         for (int x = 0; x < GW; ++x) {
             float acc = G[x].x;
             for (int ky = 1; ky < HALF; ++ky) {
-                const float2 t = twy[(ky * y) % GH];
-                const float2 g = G[ky * GW + x];
-                const float re = g.x * t.x - g.y * t.y;
+                const float re = cmul(G[ky * GW + x], twy[(ky * y) % GH]).x;
                 acc += ((GH % 2 == 0) && ky == GH / 2) ? re : 2.0f * re;
             }
             h[y * GW + x] = acc * inv;
             total += acc * inv;
         }
     }
+#endif
     float8 o = (float8)(0.0f, 0.0f, 0.0f, 0.0f, 0.0f, total, 0.0f, 0.0f);
     const float4 l = line[i];
     const float2 co = coarse[LOCAL ? i : 0];
