@@ -6,6 +6,9 @@
 #                                             only what is missing)
 #   tools/arm64-sysroot.sh sysroot [DIR]      build the sysroot in DIR (default build/arm64/sysroot)
 #
+# FRINGE_APT_SOURCES names the deb822 sources file to download from (default: the machine's
+# /etc/apt/sources.list.d/debian.sources).
+#
 # The sysroot is made by a private apt (its own lists, cache and an empty dpkg status, with
 # APT::Architecture=arm64) that only downloads the -dev packages and their dependencies; every .deb
 # is then unpacked with `dpkg -x`, and absolute symlinks are rewritten to point inside the sysroot.
@@ -119,7 +122,7 @@ cmd_sysroot() {
     fi
     command -v apt-get >/dev/null || die "apt-get not found (a Debian host is needed)"
     command -v dpkg >/dev/null || die "dpkg not found (a Debian host is needed)"
-    local sources=/etc/apt/sources.list.d/debian.sources
+    local sources=${FRINGE_APT_SOURCES:-/etc/apt/sources.list.d/debian.sources}
     [ -r "$sources" ] || die "$sources not readable: it names the Debian archive to download from"
 
     local start=$SECONDS
@@ -150,6 +153,11 @@ cmd_sysroot() {
     echo "arm64-sysroot: downloading arm64 package lists"
     apt-get "${opts[@]}" update >"$log" 2>&1 ||
         die "apt-get update (arm64 lists) failed: $(grep -m1 -E '^(E|Err):' "$log" || tail -n1 "$log")"
+    # apt-get update succeeds even when no mirror answered: check that lists arrived.
+    if ! compgen -G "$apt/state/lists/*_Packages*" >/dev/null; then
+        die "no arm64 package lists downloaded from $sources:" \
+            "$(grep -m1 -E '^(E|Err|W):' "$log" || echo 'no error from apt-get')"
+    fi
     echo "arm64-sysroot: downloading ${#SYSROOT_PKGS[@]} packages and their dependencies"
     apt-get "${opts[@]}" install -y -q --download-only --no-install-recommends "${SYSROOT_PKGS[@]}" \
         >>"$log" 2>&1 ||

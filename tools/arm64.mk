@@ -10,8 +10,8 @@
 # C_WARN / CXX_WARN / OPT), only the compilers and the libraries they see change.
 
 ARM64_BUILD   := build/arm64
-ARM64_SYSROOT ?= $(CURDIR)/$(ARM64_BUILD)/sysroot
-ARM64_CROSS   ?= aarch64-linux-gnu-
+ARM64_SYSROOT := $(CURDIR)/$(ARM64_BUILD)/sysroot
+ARM64_CROSS   := aarch64-linux-gnu-
 ARM64_MULTI   := aarch64-linux-gnu
 
 BUILD := $(ARM64_BUILD)

@@ -19,6 +19,7 @@
 #    read a few times), the bandwidth 8 GB/s (sustained, of the Pi 5's LPDDR4X-4267 32-bit bus,
 #    17 GB/s peak). The estimate is the larger of the two (they overlap on an out-of-order core);
 #    the decoder's parallel loops (triangulation) can only make the real time shorter on 4 cores.
+# Exits non-zero when an emulated cloud differs from the native one (the estimate is still printed).
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 repo=$(cd "$here/../.." && pwd)
@@ -89,8 +90,9 @@ count() {
         exit 1
     }
     echo -n "estimate-pi5: correctness at $sz: "
-    python3 "$here/compare_ply.py" "$d/native/cloud.ply" "$d/arm64/cloud.ply"
+    python3 "$here/compare_ply.py" "$d/native/cloud.ply" "$d/arm64/cloud.ply" || status=1
 }
+status=0
 step rig "$native" render --write-rig rig.yml
 proj=$(sed -n -e 's/^projector_width: *//p' rig.yml)x$(sed -n -e 's/^projector_height: *//p' rig.yml)
 step patterns "$native" patterns --method psp --projector "$proj" --out patterns
@@ -128,3 +130,7 @@ native_ms = rep.get("total_ms")
 if native_ms:
     print(f"estimate-pi5: (native decode on this machine: {native_ms:.0f} ms wall, for reference)")
 EOF
+if [ $status -ne 0 ]; then
+    echo "estimate-pi5: the arm64 decode differs from the native one (see above)" >&2
+fi
+exit $status
