@@ -1,6 +1,8 @@
 // `fringe decode`: captured frames + pattern set + calibration -> point cloud, pictures, report.
 #include "command.hpp"
 
+#include "fsi/cli.hpp"
+
 #include "core/error.hpp"
 #include "decode/pipeline.hpp"
 
@@ -18,6 +20,10 @@ const char *kUsage =
     "quality.png, reasons.png and report.json\n";
 
 int run(int argc, char **argv) {
+    // Translucent-object methods (fsi, fsi-local) stream frames through their own decoder.
+    for (int i = 1; i + 1 < argc; ++i)
+        if (std::string(argv[i]) == "--patterns" && fringe::fsi::handles_patterns_dir(argv[i + 1]))
+            return fringe::fsi::decode_main(argc, argv);
     fringe::decode::DecodeJob job;
     for (int i = 1; i < argc; ++i) {
         const std::string a = argv[i];

@@ -1,6 +1,9 @@
 // `fringe patterns`: writes a pattern set (manifest.json + 8-bit PNGs) for a projector.
 #include "command.hpp"
 
+#include "calib/cli.hpp"
+#include "fsi/cli.hpp"
+
 #include "core/error.hpp"
 #include "patterns/pattern_set.hpp"
 
@@ -17,7 +20,8 @@ using fringe::Error;
 
 const char *kUsage =
     "usage: fringe patterns --method M --projector WxH --out DIR [options]\n"
-    "  --method psp|gray|gray-psp|heterodyne|ftp\n"
+    "  --method psp|gray|gray-psp|heterodyne|ftp|fsi|fsi-local|calib|response\n"
+    "           (fsi, fsi-local, calib, response: see fringe patterns --method M --help)\n"
     "  --axes x|y|xy            coded projector axes (psp, gray, gray-psp, heterodyne)\n"
     "  --periods P1,P2,...      psp: periods coarse to fine (px); heterodyne: three, increasing\n"
     "  --steps N[,N...]         phase steps (per period for psp)\n"
@@ -50,7 +54,23 @@ std::vector<std::string> split(const std::string &s) {
     return out;
 }
 
+// Methods implemented by other modules take the whole command line.
+int dispatch_other_methods(int argc, char **argv) {
+    for (int i = 1; i + 1 < argc; ++i) {
+        if (std::string(argv[i]) != "--method")
+            continue;
+        const std::string m = argv[i + 1];
+        if (m == "fsi" || m == "fsi-local")
+            return fringe::fsi::patterns_main(argc, argv);
+        if (m == "calib" || m == "response")
+            return fringe::calib::patterns_main(argc, argv);
+    }
+    return -1;
+}
+
 int run(int argc, char **argv) {
+    if (const int rc = dispatch_other_methods(argc, argv); rc >= 0)
+        return rc;
     std::string method, out, axes = "x", periods, steps, algorithm, response;
     double period = -1, gamma = 1.0;
     bool reference = true, have_gamma = false;
