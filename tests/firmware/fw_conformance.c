@@ -358,6 +358,16 @@ static void sc_busy_and_stop(void) {
     fw_wait_done(&cl, 5000);
 }
 
+/* Collects traffic until an ERROR arrives (or `ms` pass): a slow link answers late. */
+static void wait_error(int ms) {
+    uint64_t end = fw_ms() + (uint64_t)ms;
+    fw_frame_t f;
+    unsigned before = cl.errors;
+    while (cl.errors == before && fw_ms() < end)
+        if (fw_recv(&cl, &f, (int)(end - fw_ms())) < 0)
+            return;
+}
+
 static void sc_malformed(void) {
     static uint8_t fr[PROTO_MAX_ENCODED_FRAME + 64];
     size_t n = 0;
@@ -368,7 +378,7 @@ static void sc_malformed(void) {
     proto_frame_encode(&h, NULL, 0, fr, sizeof fr, &n);
     fr[2] ^= 0x20;
     fw_send_raw(&cl, fr, n);
-    fw_pump(&cl, 300);
+    wait_error(3000);
     CHECK(cl.errors >= 1 && cl.last_error.status == PROTO_ERR_CRC, "CRC: errors %u status %u",
           cl.errors, cl.last_error.status);
     /* too big */
@@ -377,14 +387,14 @@ static void sc_malformed(void) {
     fw_send_raw(&cl, fr, sizeof fr);
     uint8_t z = 0;
     fw_send_raw(&cl, &z, 1);
-    fw_pump(&cl, 300);
+    wait_error(3000);
     CHECK(cl.errors >= 1 && cl.last_error.status == PROTO_ERR_TOO_BIG, "too big: status %u",
           cl.last_error.status);
     /* truncated */
     fw_reset_collect(&cl);
     uint8_t tiny[] = {0x03, 0x01, 0x02, 0x00};
     fw_send_raw(&cl, tiny, sizeof tiny);
-    fw_pump(&cl, 300);
+    wait_error(3000);
     CHECK(cl.errors >= 1 && cl.last_error.status == PROTO_ERR_TRUNCATED, "truncated: %u",
           cl.last_error.status);
     /* unsupported version, unknown type, wrong direction: ERROR answers with the seq */
@@ -392,7 +402,7 @@ static void sc_malformed(void) {
     h.seq = 501;
     fw_send_hdr(&cl, &h, NULL, 0);
     fw_reset_collect(&cl);
-    fw_pump(&cl, 300);
+    wait_error(3000);
     CHECK(cl.last_error.status == PROTO_ERR_VERSION && cl.last_error.ref_seq == 501,
           "version: status %u ref_seq %u", cl.last_error.status, cl.last_error.ref_seq);
     h.version = PROTO_VERSION;
