@@ -99,7 +99,7 @@ void run_case(cv::Size cam, int p, bool reference) {
     std::printf("fsi-local %dx%d p=%2d: %5d patterns (seed's full-resolution FSI: %ld), "
                 "coefficients %.0f MB, accumulate %.0f ms, decode %.0f ms wall / %.0f ms cpu [",
                 cam.width, cam.height, p, set.total_frames(), 2L * 1280 * 720, sp.bytes() / 1e6,
-                push_ms, ocl_ms);
+                push_ms, ocl_ms, ocl_cpu);
     for (const auto &st : res.times.stages)
         std::printf(" %s %.0f", st.first.c_str(), st.second);
     std::printf(" ] %s, %.1f%% valid", res.device.c_str(), 100.0 * valid / cam.area());
