@@ -214,6 +214,10 @@ void save_calibration(const Calibration &c, const std::string &path) {
 }
 
 cv::Point2d undistort_point(const Intrinsics &in, cv::Point2d pixel) {
+    return undistort_point(in, pixel, {std::numeric_limits<double>::quiet_NaN(), 0.0});
+}
+
+cv::Point2d undistort_point(const Intrinsics &in, cv::Point2d pixel, cv::Point2d guess) {
     const double nan = std::numeric_limits<double>::quiet_NaN();
     if (!std::isfinite(pixel.x) || !std::isfinite(pixel.y))
         return {nan, nan};
@@ -255,6 +259,8 @@ cv::Point2d undistort_point(const Intrinsics &in, cv::Point2d pixel) {
         return false;
     };
     cv::Point2d out;
+    if (std::isfinite(guess.x) && std::isfinite(guess.y) && newton(guess.x, guess.y, out))
+        return out;
     if (newton(xd, yd, out))
         return out;
     // Fallback: a few fixed-point steps (OpenCV's scheme) for a better start.

@@ -178,9 +178,10 @@ void Renderer::precompute() {
     const cv::Vec3d Cp = -(calib_.R.t() * calib_.T); // projector centre, camera frame
     const double fp = 0.5 * (P.K(0, 0) + P.K(1, 1));
 
-    auto shade = [&](cv::Point2d px) {
+    // `guess`: undistorted coordinates near those of px (the pixel centre's), to start Newton.
+    auto shade = [&](cv::Point2d px, cv::Point2d guess) {
         Sample s;
-        cv::Point2d u = geometry::undistort_point(C, px);
+        cv::Point2d u = geometry::undistort_point(C, px, guess);
         if (!std::isfinite(u.x) || !std::isfinite(u.y))
             return s;
         const Ray ray{cv::Vec3d(0, 0, 0), cv::normalize(cv::Vec3d(u.x, u.y, 1.0))};
@@ -260,7 +261,8 @@ void Renderer::precompute() {
             std::vector<cv::Point2d> offsets;
             for (int x = 0; x < W; ++x) {
                 const size_t before = taps.size();
-                const Sample c = shade({double(x), double(y)});
+                const cv::Point2d centre_u = geometry::undistort_point(C, {double(x), double(y)});
+                const Sample c = shade({double(x), double(y)}, centre_u);
                 if (c.hit) {
                     depth[x] = float(c.X[2]);
                     pts[x] = cv::Vec3f(float(c.X[0]), float(c.X[1]), float(c.X[2]));
@@ -285,7 +287,10 @@ void Renderer::precompute() {
                     for (int i = 0; i < n; ++i) {
                         const cv::Point2d o = offsets[static_cast<size_t>(j * n + i)];
                         const cv::Point2d sp(x - 0.5 + o.x, y - 0.5 + o.y);
-                        const Sample s = shade(sp);
+                        // First-order start: the centre's coordinates moved by the offset.
+                        const cv::Point2d g(centre_u.x + (sp.x - x) / C.K(0, 0),
+                                            centre_u.y + (sp.y - y) / C.K(1, 1));
+                        const Sample s = shade(sp, g);
                         if (!s.hit) {
                             uniform = false;
                             continue;
