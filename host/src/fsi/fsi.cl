@@ -127,7 +127,12 @@ __kernel void fsi_transform(__global const COEF_T *coef, const int npix,
     float8 o = (float8)(0.0f, 0.0f, 0.0f, 0.0f, 0.0f, total, 0.0f, 0.0f);
     const float4 l = line[i];
     const float2 co = coarse[LOCAL ? i : 0];
-    if (!(l.w > 0.0f) || (LOCAL && !(isfinite(co.x) && isfinite(co.y)))) {
+#if LOCAL
+    const int usable = l.w > 0.0f && isfinite(co.x) && isfinite(co.y);
+#else
+    const int usable = l.w > 0.0f;
+#endif
+    if (!usable) {
         out[i] = o;
         return;
     }
