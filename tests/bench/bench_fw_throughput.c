@@ -2,7 +2,8 @@
  * bench_fw_throughput: virtual-time throughput of the trigger-controller core in
  * fringe-trigger-sim. Starts the sim (--virtual-time) on a private socket, runs long master
  * sequences at 20,000 and 40,000 steps per simulated second with the camera on every step,
- * and reports steps per simulated second, events delivered and lost, and the wall-clock cost
+ * and reports steps per simulated second (from the device's own trigger timestamps), events
+ * delivered and lost, and the wall-clock cost
  * per simulated step. Numbers only: it fails only when the run itself fails (lost or missing
  * events, no SEQ_DONE).
  *
@@ -28,7 +29,7 @@ static double now_s(void) {
 static proto_step_t steps[4096];
 
 /* One run: `total` steps of period `period_us`. Returns 0 when every event arrived. */
-static int run(fw_client_t *c, uint32_t period_us, uint32_t total) {
+static int run(fw_client_t *c, uint32_t period_us, uint32_t total, uint32_t hz) {
     proto_config_t cfg = {.polarity = 0,
                           .min_exposure_us = 5,
                           .max_exposure_us = 1000000,
@@ -68,15 +69,23 @@ static int run(fw_client_t *c, uint32_t period_us, uint32_t total) {
         fprintf(stderr, "bench: START failed: %s\n", proto_status_str(r.status));
         return -1;
     }
-    c->events = NULL; /* counted, not stored */
-    c->events_cap = 0;
+    static proto_event_t *evs;
+    if (!evs)
+        evs = calloc(1000000, sizeof *evs);
+    c->events = evs;
+    c->events_cap = evs ? 1000000 : 0;
     if (fw_wait_done(c, 600000) != 1) {
         fprintf(stderr, "bench: no SEQ_DONE\n");
         return -1;
     }
     double wall = now_s() - t0;
     uint64_t want = (uint64_t)loops * n;
+    /* Simulated time as the device measured it: first to last trigger, plus one period. */
     double sim_s = (double)want * period_us * 1e-6;
+    if (c->events && c->events_n >= 2 && c->events_n <= c->events_cap)
+        sim_s =
+            (double)(c->events[c->events_n - 1].timestamp - c->events[0].timestamp) / (double)hz +
+            period_us * 1e-6;
     printf("  period %u us: %llu steps in %.3f s simulated, %.3f s wall: %.0f steps per "
            "simulated second, %.2f us wall per simulated step (%.1fx real time)\n",
            period_us, (unsigned long long)want, sim_s, wall, (double)want / sim_s,
@@ -129,7 +138,7 @@ int main(int argc, char **argv) {
         if (fw_hello(&c, &info).status == PROTO_OK) {
             printf("bench_fw_throughput: fringe-trigger-sim --virtual-time, tick %u Hz\n",
                    info.timer_hz);
-            rc = run(&c, 50, total) || run(&c, 25, total) ? 1 : 0;
+            rc = run(&c, 50, total, info.timer_hz) || run(&c, 25, total, info.timer_hz) ? 1 : 0;
         }
         fw_close(&c);
     }
