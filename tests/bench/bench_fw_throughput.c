@@ -3,9 +3,8 @@
  * fringe-trigger-sim. Starts the sim (--virtual-time) on a private socket, runs long master
  * sequences at 20,000 and 40,000 steps per simulated second with the camera on every step,
  * and reports steps per simulated second (from the device's own trigger timestamps), events
- * delivered and lost, and the wall-clock cost
- * per simulated step. Numbers only: it fails only when the run itself fails (lost or missing
- * events, no SEQ_DONE).
+ * delivered and lost, and the wall-clock cost per simulated step. Numbers only: it fails only
+ * when the run itself fails (lost or missing events, no SEQ_DONE).
  *
  *   bench_fw_throughput --sim build/bin/fringe-trigger-sim [--steps N]
  */
