@@ -204,6 +204,11 @@ void test_distortion_round_trip(void **) {
                 assert_true(std::isfinite(n.x) && std::isfinite(n.y));
                 cv::Point2d back = project_point(*in, {n.x * 250, n.y * 250, 250});
                 worst = std::max(worst, cv::norm(back - px));
+                // Started from a neighbour's solution (or a poor guess): the same point.
+                cv::Point2d g = undistort_point(*in, px, {n.x + 3e-4, n.y - 2e-4});
+                assert_true(cv::norm(g - n) * in->K(0, 0) < 1e-9);
+                g = undistort_point(*in, px, {5.0, -7.0});
+                assert_true(cv::norm(g - n) * in->K(0, 0) < 1e-9);
             }
         }
         assert_true(worst < 1e-9);

@@ -259,7 +259,10 @@ cv::Point2d undistort_point(const Intrinsics &in, cv::Point2d pixel, cv::Point2d
         return false;
     };
     cv::Point2d out;
-    if (std::isfinite(guess.x) && std::isfinite(guess.y) && newton(guess.x, guess.y, out))
+    // A guess only speeds up the search near it: a root far from the guess may be another,
+    // unphysical one of the polynomial, so that case takes the normal path.
+    if (std::isfinite(guess.x) && std::isfinite(guess.y) && newton(guess.x, guess.y, out) &&
+        std::fabs(out.x - guess.x) + std::fabs(out.y - guess.y) < 1e-2)
         return out;
     if (newton(xd, yd, out))
         return out;

@@ -35,7 +35,8 @@ void validate_calibration(const Calibration &calib, const std::string &where);
 // exact to 1e-9 px; NaN where the distortion model cannot be inverted.
 cv::Point2d undistort_point(const Intrinsics &in, cv::Point2d pixel);
 // The same, with Newton started at `guess` (undistorted normalised coordinates, e.g. those of a
-// neighbouring pixel): the same result, in fewer iterations when the guess is close.
+// neighbouring pixel): the same result, in fewer iterations when the guess is close (a guess
+// that does not lead to a root within 0.01 of itself is ignored).
 cv::Point2d undistort_point(const Intrinsics &in, cv::Point2d pixel, cv::Point2d guess);
 // Point in the device's own frame (z > 0) -> distorted pixel; NaN when z <= 0.
 cv::Point2d project_point(const Intrinsics &in, const cv::Point3d &X);
