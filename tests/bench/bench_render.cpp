@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 
 using namespace fringe::render;
 
@@ -37,11 +38,15 @@ void bench(const char *label, cv::Size camera, double f, bool translucent, int f
             p.at<uchar>(y, x) = uchar(127.5 + 127 * std::cos(2 * CV_PI * x / 24.0));
     r.render(p, 0); // warm-up
     t0 = std::chrono::steady_clock::now();
+    const std::clock_t c0 = std::clock();
     for (int i = 0; i < frames; ++i)
         r.render(p, i);
     const double per = ms_since(t0) / frames;
-    std::printf("render %-28s %4dx%-4d  precompute %8.1f ms   frame %7.2f ms   (%d threads)\n",
-                label, camera.width, camera.height, pre, per, cv::getNumThreads());
+    const double cpu = 1000.0 * double(std::clock() - c0) / CLOCKS_PER_SEC / frames;
+    // CPU time (all threads) is less sensitive than wall time to other load on the machine.
+    std::printf("render %-28s %4dx%-4d  precompute %8.1f ms   frame %7.2f ms wall, %7.2f ms CPU"
+                "   (%d threads)\n",
+                label, camera.width, camera.height, pre, per, cpu, cv::getNumThreads());
 }
 
 } // namespace
