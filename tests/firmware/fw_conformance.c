@@ -9,7 +9,8 @@
  *                  [--bench-socket PATH]
  *
  * Scenarios: basic (default), strobe-drop, loss, watchdog, slave, corrupt, timing-master,
- * timing-master-inverted, timing-slave, bench (reads the sim's --bench-socket stream). Each
+ * timing-master-inverted, timing-slave, bench (reads the sim's --bench-socket stream),
+ * persist-set / persist-check (sim --settings FILE across a restart). Each
  * sim-only scenario expects the simulator started with matching options (see
  * tests/firmware/run_sim_conformance.sh). Exit status 0 when every check passed.
  */
@@ -612,6 +613,18 @@ static void run_timing_slave(void) {
     CHECK(vs == cl.events_n && ok == cl.events_n, "vsync %u confirmed %u", vs, ok);
 }
 
+static void sc_persist(bool set) {
+    /* sim --settings FILE: a configuration survives a restart of the sim */
+    proto_config_t c = base_config(), got;
+    c.settle_us = 33;
+    c.polarity = (uint16_t)(1u << PROTO_LINE_PROJ_TRIG);
+    if (set)
+        configure(&c);
+    CHECK_RESULT(fw_config_get(&cl, &got), PROTO_OK, 0);
+    CHECK(got.settle_us == 33 && got.polarity == c.polarity, "settle %u polarity 0x%x",
+          got.settle_us, got.polarity);
+}
+
 static void sc_corrupt(void) {
     /* sim --corrupt-rx-every 97: some requests arrive damaged; retries get through */
     unsigned answered = 0, crc_errors = 0;
@@ -635,7 +648,9 @@ static void sc_corrupt(void) {
         }
     }
     CHECK(answered == 60, "%u of 60 pings answered", answered);
-    CHECK(crc_errors > 0 || cl.errors > 0, "no corruption was reported (is it enabled?)");
+    /* damaged requests come back as ERROR (CRC); damaged answers fail the client's CRC check */
+    CHECK(crc_errors > 0 || cl.errors > 0 || cl.rx_bad > 0,
+          "no corruption was seen (is it enabled?)");
 }
 
 /* The bench stream (sim --bench-socket): a reader thread keeps it drained, since the sim waits
@@ -745,7 +760,7 @@ int main(int argc, char **argv) {
                     "usage: fw_conformance --connect PATH [--target sim|qemu] [--scenario NAME] "
                     "[--bench-socket PATH] [--verbose]\n"
                     "scenarios: basic strobe-drop loss watchdog slave corrupt timing-master "
-                    "timing-master-inverted timing-slave bench\n");
+                    "timing-master-inverted timing-slave bench persist-set persist-check\n");
             return 2;
         }
     }
@@ -757,6 +772,19 @@ int main(int argc, char **argv) {
     if (reconnect() != 0)
         return 1;
     cl.verbose = verbose;
+    if (!strcmp(scenario, "corrupt")) {
+        /* On a damaged link even HELLO may need a few tries; the rest is sc_corrupt's job. */
+        proto_result_t r = {0xFFFF, 0};
+        for (int i = 0; i < 10 && r.status != PROTO_OK; i++)
+            r = fw_hello(&cl, &info);
+        CHECK(r.status == PROTO_OK, "no HELLO answer in 10 tries");
+        virtual_time = (info.capabilities & PROTO_CAP_VIRTUAL_TIME) != 0;
+        if (target_sim)
+            sc_corrupt();
+        printf("fw_conformance corrupt: %u checks, %u failed\n", checks, failures);
+        fw_close(&cl);
+        return failures ? 1 : 0;
+    }
     sc_hello();
     if (failures) {
         fprintf(stderr, "fw_conformance: HELLO failed, stopping\n");
@@ -772,7 +800,8 @@ int main(int argc, char **argv) {
         return 0;
     }
     proto_config_t c = base_config();
-    configure(&c);
+    if (strncmp(scenario, "persist", 7) != 0)
+        configure(&c);
     if (!strcmp(scenario, "basic")) {
         sc_ping();
         sc_config();
@@ -799,6 +828,10 @@ int main(int argc, char **argv) {
     } else if (!strcmp(scenario, "timing-master-inverted")) {
         /* CAM_TRIG and PAT_LATCH active-low: the trace shows them inverted */
         run_timing_master((uint16_t)((1u << PROTO_LINE_CAM_TRIG) | (1u << PROTO_LINE_PAT_LATCH)));
+    } else if (!strcmp(scenario, "persist-set")) {
+        sc_persist(true);
+    } else if (!strcmp(scenario, "persist-check")) {
+        sc_persist(false);
     } else if (!strcmp(scenario, "bench")) {
         sc_bench();
     } else if (!strcmp(scenario, "timing-slave")) {

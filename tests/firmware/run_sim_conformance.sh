@@ -13,6 +13,10 @@ run_case loss loss --virtual-time --link-bytes-per-s 20000
 run_case watchdog watchdog --virtual-time --stall-at-ms 50 --stall-ms 800
 run_case slave slave --virtual-time --vsync-period-us 500 --vsync-latency-us 0
 run_case corrupt corrupt --virtual-time --corrupt-rx-every 97
+run_case corrupt-tx corrupt --virtual-time --corrupt-tx-every 101
+run_case link-delay basic --virtual-time --link-delay-us 300
+run_case persist-set persist-set --virtual-time --settings "$WORK/settings.bin"
+run_case persist-check persist-check --virtual-time --settings "$WORK/settings.bin"
 
 # The bench stream tells a simulated camera which pattern each exposure saw.
 if sim_start bench --virtual-time --bench-socket "$WORK/bench-line.sock"; then
