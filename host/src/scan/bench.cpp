@@ -335,4 +335,67 @@ void SimBench::bench_reader() {
         ::close(fd);
 }
 
+// ---- the triggered sim camera ----------------------------------------------------------------
+
+TriggeredSimCamera::TriggeredSimCamera(const render::Scene &scene,
+                                       const geometry::Calibration &calib,
+                                       const render::RenderOptions &opt)
+    : renderer_(scene, calib, opt) {}
+
+void TriggeredSimCamera::load_patterns(std::vector<cv::Mat> patterns) {
+    std::lock_guard<std::mutex> lk(mutex_);
+    patterns_ = std::move(patterns);
+}
+
+cv::Size TriggeredSimCamera::size() const {
+    return {renderer_.calibration().camera.width, renderer_.calibration().camera.height};
+}
+
+void TriggeredSimCamera::start() {
+    std::lock_guard<std::mutex> lk(mutex_);
+    running_ = true;
+    queue_.clear();
+}
+
+void TriggeredSimCamera::stop() {
+    std::lock_guard<std::mutex> lk(mutex_);
+    running_ = false;
+    queue_.clear();
+}
+
+void TriggeredSimCamera::trigger(const proto_event_t &record, std::uint32_t timer_hz) {
+    std::lock_guard<std::mutex> lk(mutex_);
+    if (!running_)
+        return;
+    camera::Frame f;
+    const int n = static_cast<int>(sequence_);
+    if (record.pattern < patterns_.size())
+        f.image = renderer_.render(patterns_[record.pattern], n);
+    else
+        f.image = renderer_.render_uniform(0.0, n);
+    f.bits = f.image.depth() == CV_16U ? 16 : 8;
+    f.sequence = sequence_++;
+    ClockMap clock;
+    clock.timer_hz = timer_hz;
+    f.timestamp_ns = clock.to_ns(record.timestamp);
+    f.clock = camera::Clock::DeviceTicks;
+    queue_.push_back(f);
+    stats_.frames++;
+    cv_.notify_all();
+}
+
+bool TriggeredSimCamera::grab(camera::Frame &frame, int timeout_ms) {
+    std::unique_lock<std::mutex> lk(mutex_);
+    if (!cv_.wait_for(lk, std::chrono::milliseconds(timeout_ms), [&] { return !queue_.empty(); }))
+        return false;
+    frame = queue_.front();
+    queue_.pop_front();
+    return true;
+}
+
+camera::CameraStats TriggeredSimCamera::stats() const {
+    std::lock_guard<std::mutex> lk(mutex_);
+    return stats_;
+}
+
 } // namespace fringe::scan

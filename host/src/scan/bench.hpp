@@ -14,6 +14,8 @@
 #include "geometry/calibration.hpp"
 #include "render/renderer.hpp"
 
+#include "fringe/proto.h"
+
 #include <atomic>
 #include <condition_variable>
 #include <deque>
@@ -61,6 +63,35 @@ class ChildProcess {
 
   private:
     int pid_ = -1;
+};
+
+// The sim camera wired to the CAM_TRIG of a controller whose lines the host cannot observe (the
+// QEMU build): it exposes when the controller's event record of a trigger arrives (the record is
+// the controller's word that CAM_TRIG pulsed with that pattern latched), renders that pattern and
+// stamps the frame with the record's time on the controller's clock. Such a camera has no
+// strobe output, so scans with it set require_strobe to false.
+class TriggeredSimCamera : public camera::Camera {
+  public:
+    TriggeredSimCamera(const render::Scene &scene, const geometry::Calibration &calib,
+                       const render::RenderOptions &opt);
+    void load_patterns(std::vector<cv::Mat> patterns);
+    void trigger(const proto_event_t &record, std::uint32_t timer_hz);
+    std::string name() const override { return "sim-triggered"; }
+    cv::Size size() const override;
+    void start() override;
+    void stop() override;
+    bool grab(camera::Frame &frame, int timeout_ms) override;
+    camera::CameraStats stats() const override;
+
+  private:
+    render::Renderer renderer_;
+    mutable std::mutex mutex_;
+    std::condition_variable cv_;
+    std::vector<cv::Mat> patterns_;
+    std::deque<camera::Frame> queue_;
+    bool running_ = false;
+    std::uint64_t sequence_ = 0;
+    camera::CameraStats stats_;
 };
 
 class SimBench {

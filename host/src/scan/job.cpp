@@ -127,6 +127,7 @@ ScanRequest request_from_json(const json &j) {
     num("max_retries", r.max_retries, 0, 20);
     num("frame_timeout_ms", r.frame_timeout_ms, 1, 600000);
     flag("keep_frames", r.keep_frames);
+    flag("require_strobe", r.require_strobe);
     flag("overwrite", r.overwrite);
     return r;
 }
@@ -142,6 +143,7 @@ json request_to_json(const ScanRequest &r) {
             {"max_retries", r.max_retries},
             {"frame_timeout_ms", r.frame_timeout_ms},
             {"keep_frames", r.keep_frames},
+            {"require_strobe", r.require_strobe},
             {"overwrite", r.overwrite}};
 }
 
@@ -254,7 +256,7 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
                 // The sim camera stamps frames on the controller's clock; real cameras on the
                 // host's CLOCK_MONOTONIC, mapped from device ticks by PING round trips.
                 clock.timer_hz = info.timer_hz;
-                if (env.camera->name() != "sim")
+                if (env.camera->name().rfind("sim", 0) != 0)
                     clock = host_clock(*client, info.timer_hz);
                 client->start();
                 // Collect records and frames until the run is over and the frames are in.
@@ -274,7 +276,10 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
                         if (ev.kind == K::Records) {
                             for (auto &r : ev.records) {
                                 records.push_back(r);
-                                if (r.flags & PROTO_EVT_STROBE_OK)
+                                if (env.on_record)
+                                    env.on_record(r, info.timer_hz);
+                                if ((r.flags & PROTO_EVT_STROBE_OK) ||
+                                    (!req.require_strobe && (r.flags & PROTO_EVT_STROBE_MISSING)))
                                     confirmed++;
                             }
                         } else if (ev.kind == K::SeqDone) {
@@ -340,7 +345,9 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
             for (size_t k = 0; k < pending.size(); k++)
                 local[k] = static_cast<int>(k);
             std::int64_t tol = static_cast<std::int64_t>(period) * 1000 / 3;
-            MatchResult m = match_frames(local, records, frames, clock, tol);
+            if (!frames.empty() && frames[0].clock == camera::Clock::DeviceTicks)
+                clock = ClockMap{info.timer_hz, 0};
+            MatchResult m = match_frames(local, records, frames, clock, tol, req.require_strobe);
             std::vector<int> still;
             json fails = json::array();
             for (const auto &o : m.steps) {

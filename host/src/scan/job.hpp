@@ -31,6 +31,7 @@ struct ScanRequest {
     int dead_time_us = 2000;     // at least the controller's timer notice
     int max_retries = 3;         // retry rounds for steps without a frame
     int frame_timeout_ms = 2000; // wait for outstanding frames after the run ended
+    bool require_strobe = true;  // false: the camera has no strobe output wired to CAM_STROBE
     bool keep_frames = false;    // also write frames/frame_NNNN.png
     bool overwrite = false;      // replace an existing OUT
     std::string device = "auto"; // decoder: auto, opencl, cpu
@@ -52,6 +53,8 @@ struct ScanEnv {
     // Loads the pattern images into the projector (the sim bench's DMD); may be empty when the
     // projector already holds them.
     std::function<void(const std::vector<cv::Mat> &)> load_patterns;
+    // Sees every event record of a run as it arrives (a camera wired to CAM_TRIG in simulation).
+    std::function<void(const proto_event_t &, std::uint32_t timer_hz)> on_record;
     int reconnect_wait_ms = 5000;
 };
 

@@ -19,7 +19,7 @@ int MatchResult::matched() const {
 
 MatchResult match_frames(const std::vector<int> &steps, const std::vector<proto_event_t> &records,
                          const std::vector<camera::Frame> &frames, const ClockMap &clock,
-                         std::int64_t tolerance_ns) {
+                         std::int64_t tolerance_ns, bool require_strobe) {
     MatchResult out;
     std::map<int, const proto_event_t *> rec_of;
     std::map<int, int> rec_count;
@@ -36,9 +36,9 @@ MatchResult match_frames(const std::vector<int> &steps, const std::vector<proto_
             o.reason = "no event record (lost or the run stopped early)";
         } else if (rec_count[step] > 1) {
             o.reason = "more than one event record for the step";
-        } else if (it->second->flags & PROTO_EVT_STROBE_MISSING) {
+        } else if (require_strobe && (it->second->flags & PROTO_EVT_STROBE_MISSING)) {
             o.reason = "strobe not confirmed (the camera did not expose)";
-        } else if (!(it->second->flags & PROTO_EVT_STROBE_OK)) {
+        } else if (!(it->second->flags & (PROTO_EVT_STROBE_OK | PROTO_EVT_STROBE_MISSING))) {
             o.reason = "the record confirms no exposure";
         } else {
             const std::int64_t t = clock.to_ns(it->second->timestamp);

@@ -3,8 +3,9 @@
 // timestamp). A frame is paired with a step only when exactly one frame lies within the
 // tolerance of the step's expected exposure time, that frame is claimed by no other step, and
 // the camera sequence numbers of the pairs increase with the step order. Everything else leaves
-// the step unmatched with a reason, so it is captured again or the scan fails: a frame is never
-// paired with the wrong pattern on a guess.
+// the step unmatched with a reason (with require_strobe false, for cameras without a strobe
+// output, a STROBE_MISSING record still expects a frame), so it is captured again or the scan
+// fails: a frame is never paired with the wrong pattern on a guess.
 #pragma once
 
 #include "camera/camera.hpp"
@@ -42,6 +43,6 @@ struct MatchResult {
 // a frame timestamp and the mapped CAM_TRIG time (keep it below half the shortest step period).
 MatchResult match_frames(const std::vector<int> &steps, const std::vector<proto_event_t> &records,
                          const std::vector<camera::Frame> &frames, const ClockMap &clock,
-                         std::int64_t tolerance_ns);
+                         std::int64_t tolerance_ns, bool require_strobe = true);
 
 } // namespace fringe::scan

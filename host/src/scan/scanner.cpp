@@ -19,13 +19,19 @@ Scanner::Scanner(const ScannerConfig &cfg) : cfg_(cfg) {
         calib_ = bench_->calibration();
     } else {
         link::parse_uri(cfg_.controller); // a clear error for a bad URI now
-        if (cfg_.calibration.empty())
+        if (!cfg_.calibration.empty())
+            calib_ = geometry::load_calibration(cfg_.calibration);
+        else if (cfg_.camera == "sim")
+            calib_ = bench_rig(cfg_.sim_width, cfg_.sim_height);
+        else
             throw Error("scanner: a calibration file is needed with controller " + cfg_.controller);
-        calib_ = geometry::load_calibration(cfg_.calibration);
     }
-    if (cfg_.camera == "sim") {
-        if (!bench_)
-            throw Error("scanner: camera sim needs controller sim (the sim bench)");
+    if (cfg_.camera == "sim" && !bench_) {
+        // A controller the host cannot watch (QEMU): the camera follows its trigger records.
+        BenchOptions b = default_bench(cfg_.sim_width, cfg_.sim_height);
+        triggered_ = std::make_unique<TriggeredSimCamera>(b.scene, calib_, b.render);
+        camera_ = triggered_.get();
+    } else if (cfg_.camera == "sim") {
         camera_ = &bench_->camera();
     } else {
         own_camera_ = camera::open_camera(cfg_.camera, cfg_.camera_settings);
@@ -36,6 +42,7 @@ Scanner::Scanner(const ScannerConfig &cfg) : cfg_(cfg) {
 Scanner::~Scanner() {
     client_.reset();
     own_camera_.reset();
+    triggered_.reset();
     bench_.reset();
 }
 
@@ -99,6 +106,12 @@ ScanEnv Scanner::env() {
     e.calib = calib_;
     if (bench_)
         e.load_patterns = [this](const std::vector<cv::Mat> &p) { bench_->load_patterns(p); };
+    if (triggered_) {
+        e.load_patterns = [this](const std::vector<cv::Mat> &p) { triggered_->load_patterns(p); };
+        e.on_record = [this](const proto_event_t &r, std::uint32_t hz) {
+            triggered_->trigger(r, hz);
+        };
+    }
     return e;
 }
 

@@ -12,7 +12,8 @@ namespace fringe::scan {
 
 struct ScannerConfig {
     std::string controller = "sim"; // "sim" (the sim bench) or a link URI
-    std::string camera = "sim";     // "sim" (with the sim bench) or a camera spec
+    std::string camera = "sim";     // "sim" (the bench camera, or one following the trigger
+                                    // records of another controller) or a camera spec
     camera::CameraSettings camera_settings;
     std::string calibration; // calibration file; empty with the sim bench: its own rig
     std::string sim_binary = "build/bin/fringe-trigger-sim";
@@ -44,6 +45,7 @@ class Scanner {
     ScannerConfig cfg_;
     std::unique_ptr<SimBench> bench_;
     std::unique_ptr<camera::Camera> own_camera_;
+    std::unique_ptr<TriggeredSimCamera> triggered_;
     camera::Camera *camera_ = nullptr;
     geometry::Calibration calib_;
     std::recursive_mutex mutex_;
