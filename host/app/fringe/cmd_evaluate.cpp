@@ -6,6 +6,7 @@
 #include "geometry/calibration.hpp"
 #include "render/renderer.hpp"
 #include "render/scene.hpp"
+#include "scan/bench.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -29,6 +30,7 @@ const char *kUsage =
     "  --truth FILE   truth.json written by `fringe render` (holds the scene)\n"
     "  --scene S      a scene JSON file, sphere-on-plane or flat-plane\n"
     "  --calib FILE   the rig the frames were rendered with (default: the standard rig)\n"
+    "  --bench-rig WxH  the sim bench's rig for a WxH camera (clouds scanned through fringed)\n"
     "  --outlier MM   distance counted as an outlier (default 0.5)\n"
     "  --json FILE    also write the report as JSON\n";
 
@@ -50,7 +52,7 @@ fringe::render::Scene scene_from_truth(const std::string &path) {
 }
 
 int run(int argc, char **argv) {
-    std::string cloud, truth, scene_arg, calib_path, json_out;
+    std::string cloud, truth, scene_arg, calib_path, json_out, bench;
     double outlier = 0.5;
     for (int i = 1; i < argc; i++) {
         std::string a = argv[i];
@@ -70,6 +72,8 @@ int run(int argc, char **argv) {
             scene_arg = value("--scene");
         } else if (a == "--calib") {
             calib_path = value("--calib");
+        } else if (a == "--bench-rig") {
+            bench = value("--bench-rig");
         } else if (a == "--json") {
             json_out = value("--json");
         } else if (a == "--outlier") {
@@ -95,8 +99,19 @@ int run(int argc, char **argv) {
         scene = fringe::render::flat_plane(fringe::render::kStandardSphereZ);
     else
         scene = fringe::render::load_scene(scene_arg);
-    const auto calib = calib_path.empty() ? fringe::render::standard_rig()
-                                          : fringe::geometry::load_calibration(calib_path);
+    if (!calib_path.empty() && !bench.empty())
+        throw Error("give at most one of --calib and --bench-rig");
+    fringe::geometry::Calibration calib = fringe::render::standard_rig();
+    if (!calib_path.empty()) {
+        calib = fringe::geometry::load_calibration(calib_path);
+    } else if (!bench.empty()) {
+        int w = 0, h = 0;
+        char x = 0;
+        if (std::sscanf(bench.c_str(), "%d%c%d", &w, &x, &h) != 3 || x != 'x' || w < 16 || h < 16 ||
+            w > 8192 || h > 8192)
+            throw Error("--bench-rig: '" + bench + "' is not WxH (16..8192)");
+        calib = fringe::scan::bench_rig(w, h);
+    }
     const auto points = fringe::eval::read_ply_points(cloud);
     const auto report = fringe::eval::evaluate(points, scene, calib, outlier);
     std::fputs(fringe::eval::report_text(report).c_str(), stdout);

@@ -1,0 +1,5 @@
+# Cross-part pieces: the demo.
+.PHONY: demo-run
+demo-run: $(ALL_TARGETS)
+	@tools/demo.sh
+DEMO_TARGETS += demo-run
