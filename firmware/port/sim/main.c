@@ -36,6 +36,10 @@ static void on_signal(int sig) {
     stop_signal = sig;
 }
 
+/* SIGINT/SIGTERM stay blocked except while waiting in ppoll(), so a signal can never slip in
+ * between the stop check and a blocking wait. */
+static sigset_t wait_mask;
+
 static void usage(FILE *out) {
     fprintf(out,
             "usage: fringe-trigger-sim --socket PATH [options]\n"
@@ -172,7 +176,7 @@ static void service_io_us(int64_t timeout_us) {
     }
     struct timespec ts = {.tv_sec = (time_t)(timeout_us / 1000000),
                           .tv_nsec = (long)(timeout_us % 1000000) * 1000};
-    int r = ppoll(p, (nfds_t)n, timeout_us < 0 ? NULL : &ts, NULL);
+    int r = ppoll(p, (nfds_t)n, timeout_us < 0 ? NULL : &ts, &wait_mask);
     if (r <= 0)
         return;
     if (i_listen >= 0 && (p[i_listen].revents & POLLIN)) {
@@ -498,6 +502,13 @@ int main(int argc, char **argv) {
     sa.sa_handler = on_signal;
     sigaction(SIGINT, &sa, NULL);
     sigaction(SIGTERM, &sa, NULL);
+    sigset_t block;
+    sigemptyset(&block);
+    sigaddset(&block, SIGINT);
+    sigaddset(&block, SIGTERM);
+    sigprocmask(SIG_BLOCK, &block, &wait_mask);
+    sigdelset(&wait_mask, SIGINT);
+    sigdelset(&wait_mask, SIGTERM);
     signal(SIGPIPE, SIG_IGN);
 
     sim_engine_init(vcd, -1);
