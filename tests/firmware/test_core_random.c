@@ -108,7 +108,7 @@ static void test_random_requests(void **state) {
                                 .seq = (uint16_t)iter,
                                 .flags = (uint8_t)((rnd() % 8) == 0 ? PROTO_FLAG_RESPONSE : 0)};
             if (h.type == PROTO_MSG_REBOOT_BOOT)
-                h.type = PROTO_MSG_STATUS; /* a reboot would end the session */
+                h.type = PROTO_MSG_STATUS; /* a reboot would end the run */
             size_t len = rnd() % 4 == 0 ? rnd() % 80 : 0;
             if (h.type == PROTO_MSG_SEQ_BEGIN && rnd() % 2) {
                 proto_seq_begin_t m = {.step_count = (uint16_t)(1 + rnd() % 20),
