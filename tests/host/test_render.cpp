@@ -549,6 +549,9 @@ void test_bad_input(void **) {
     bad.camera.K(0, 0) = 0;
     assert_true(throws_with([&] { Renderer(flat_plane(300), bad); }, "focal"));
     assert_true(throws_with([&] { make_checkerboard(1, 1, 5, 10, Pose{}); }, "inner corners"));
+    RigSpec huge;
+    huge.camera = {20000, 20000};
+    assert_true(throws_with([&] { Renderer(flat_plane(300), make_rig(huge)); }, "too much memory"));
 }
 
 // An empty scene renders black (plus nothing), with NaN depth.

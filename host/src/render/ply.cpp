@@ -3,6 +3,7 @@
 
 #include "core/error.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
@@ -211,7 +212,8 @@ Mesh load_ply(const std::string &path) {
             if (ix < 0 || iy < 0 || iz < 0)
                 throw Error(path + ": vertex element lacks x, y or z");
             have_vertices = true;
-            mesh.vertices.reserve(static_cast<size_t>(e.count));
+            // The header's count is not trusted for allocation: a truncated file fails on reading.
+            mesh.vertices.reserve(static_cast<size_t>(std::min<long long>(e.count, 1 << 20)));
             for (long long k = 0; k < e.count; ++k) {
                 double v[3] = {0, 0, 0};
                 for (size_t i = 0; i < e.props.size(); ++i) {

@@ -162,6 +162,14 @@ Renderer::Renderer(Scene scene, const geometry::Calibration &calib, const Render
     : scene_(std::move(scene)), calib_(calib), opt_(opt) {
     geometry::validate_calibration(calib_, "renderer calibration");
     validate_options(opt_);
+    // About 16 bytes per subsample are kept: refuse what cannot reasonably fit in memory.
+    const double subsamples =
+        double(calib_.camera.width) * calib_.camera.height * opt_.supersample * opt_.supersample;
+    if (subsamples > 4e8)
+        throw Error("render: a " + std::to_string(calib_.camera.width) + "x" +
+                    std::to_string(calib_.camera.height) + " camera with " +
+                    std::to_string(opt_.supersample) + "x" + std::to_string(opt_.supersample) +
+                    " subsamples needs too much memory; lower supersample");
     validate_scene(scene_, "scene" + (scene_.name.empty() ? "" : " '" + scene_.name + "'"));
     for (Object &o : scene_.objects)
         if (auto *m = std::get_if<Mesh>(&o.shape))
