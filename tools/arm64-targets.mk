@@ -16,7 +16,13 @@
 ARM64_DIR        := build/arm64
 ARM64_OPENCL     ?= yes
 ARM64_SUBMAKE    := $(MAKE) --no-print-directory
-ARM64_NATIVE_CLI := build/bin/fringe
+# Native programs test-arm64 needs: the CLI renders the test scene and gives the reference decode;
+# the daemon and the firmware sim are what the host tests test_daemon / test_scan start (by their
+# native paths: qemu-user cannot start an arm64 child program, so those arm64 tests drive the
+# native daemon and sim).
+ARM64_NATIVE_BINS := build/bin/fringe \
+                     $(if $(wildcard host/app/fringed/*.cpp),build/bin/fringed) \
+                     $(if $(wildcard firmware/port/sim/*.c),build/bin/fringe-trigger-sim)
 
 .PHONY: toolchain-arm64 sysroot-arm64 host-arm64 native-cli-arm64 test-arm64 package-arm64 \
         bench-arm64 clean-arm64
@@ -30,10 +36,9 @@ sysroot-arm64: toolchain-arm64
 host-arm64: sysroot-arm64
 	@$(ARM64_SUBMAKE) ARCH=arm64 -j$(JOBS) host
 
-# The native CLI renders the test scene and gives the reference decode.
 native-cli-arm64:
 	@tools/deps.sh
-	@$(ARM64_SUBMAKE) ARCH=native -j$(JOBS) $(ARM64_NATIVE_CLI)
+	@$(ARM64_SUBMAKE) ARCH=native -j$(JOBS) $(ARM64_NATIVE_BINS)
 
 # The sub-makes keep the order (sysroot, builds, then the runs) even under -j.
 test-arm64:
