@@ -91,13 +91,22 @@ void psp_kernel_matches_reference(void **) {
             v *= static_cast<float>(p.min_modulation_ratio);
         cv::Mat c1, m1, ph1, a1, r1, c2, m2, ph2, a2, r2;
         decode::psp_reference(f.set, Axis::X, f.frames, p, ratio, c1, m1, ph1, a1, r1);
-        ocl::psp(*rt, f.set, Axis::X, f.frames, p, ratio, c2, m2, ph2, a2, r2);
-        compare(c1, r1, c2, r2, name, m1, m2);
-        // Without the auxiliary outputs the layout-specialised kernel runs.
+        ocl::psp(*rt, f.set, Axis::X, f.frames, p, ratio, c2, m2, ph2, a2, r2, true, false);
+        compare(c1, r1, c2, r2, (std::string(name) + " (generic kernel)").c_str(), m1, m2);
+        // The kernel specialised for the layout, without the auxiliary outputs.
         cv::Mat c3, m3, ph3, a3, r3;
         ocl::psp(*rt, f.set, Axis::X, f.frames, p, ratio, c3, m3, ph3, a3, r3, false);
         assert_true(ph3.empty() && a3.empty());
         compare(c1, r1, c3, r3, (std::string(name) + " (specialised kernel)").c_str(), m1, m3);
+        // An odd size: the last work-item holds fewer than 16 pixels.
+        io::FrameStack odd;
+        odd.bits = f.frames.bits;
+        for (const auto &m : f.frames.frames)
+            odd.frames.push_back(m(cv::Rect(0, 0, 127, 95)).clone());
+        odd.pack();
+        decode::psp_reference(f.set, Axis::X, odd, p, ratio, c1, m1, ph1, a1, r1);
+        ocl::psp(*rt, f.set, Axis::X, odd, p, ratio, c3, m3, ph3, a3, r3, false);
+        compare(c1, r1, c3, r3, (std::string(name) + " (specialised, 127x95)").c_str(), m1, m3);
     }
 }
 

@@ -301,63 +301,137 @@ __kernel void gray_psp_decode(__global const uchar *fr, int is16, int npix, int4
 #ifdef PSP_NLEV
 // psp_decode for one layout fixed at build time (all levels linear): frame type PSP_T, level
 // count, first frames, steps, periods and coefficients are compile-time constants, so the loops
-// unroll and the work-items vectorise. Same arithmetic as psp_decode.
+// unroll. Same arithmetic as psp_decode.
 __constant int psp_first[PSP_NLEV] = {PSP_FIRST};
 __constant int psp_steps[PSP_NLEV] = {PSP_STEPS};
 __constant float psp_period[PSP_NLEV] = {PSP_PERIODS};
 __constant float psp_coef[] = {PSP_COEFS};
 
-__kernel void psp_fixed(__global const PSP_T *fr, int npix, __global const float *prm,
-                        __global const float *ratio_min, __global float *coord,
-                        __global float *modulation, __global uchar *reason) {
-    const int gi = get_global_id(0);
-    if (gi >= npix)
+// 16 consecutive pixels per work-item in explicit vectors (CPU devices vectorise these directly;
+// GPUs split them); the last, partial group runs the same arithmetic per pixel.
+inline float16 fast_atan2_16(float16 y, float16 x) {
+    const float16 ax = fabs(x), ay = fabs(y);
+    const float16 mx = fmax(ax, ay), mn = fmin(ax, ay);
+    const float16 a = select((float16)(0.0f), mn / mx, mx > 0.0f);
+    const float16 s = a * a;
+    float16 r = ((((-0.0117212f * s + 0.05265332f) * s - 0.11643287f) * s + 0.19354346f) * s -
+                 0.33262347f) *
+                    s +
+                0.99997726f;
+    r *= a;
+    r = select(r, 1.57079637f - r, ay > ax);
+    r = select(r, 3.14159274f - r, x < 0.0f);
+    return select(r, -r, y < 0.0f);
+}
+
+__kernel void psp_fixed16(__global const PSP_T *fr, int npix, __global const float *prm,
+                          __global const float *ratio_min, __global float *coord,
+                          __global float *modulation, __global uchar *reason, __global float *phase,
+                          __global float *mean) {
+    const size_t base = (size_t)get_global_id(0) * 16, n = (size_t)npix;
+    if (base >= n)
         return;
-    const size_t i = (size_t)gi, n = (size_t)npix;
     const float full = prm[0], extent = prm[1], top_wrap = prm[2], tol = prm[3];
-    int sat = 0, inconsistent = 0, o = 0;
-    float x = 0.0f, prev_mod = 0.0f, mod = 0.0f, bg = 0.0f;
+    if (base + 16 > n) {
+        for (size_t i = base; i < n; ++i) {
+            int sat = 0, inconsistent = 0, o = 0;
+            float x = 0.0f, prev_mod = 0.0f, mod = 0.0f, bg = 0.0f, last_ph = 0.0f;
+            for (int l = 0; l < PSP_NLEV; ++l) {
+                float s = 0.0f, c = 0.0f, a = 0.0f;
+                for (int k = 0; k < psp_steps[l]; ++k) {
+                    const float v = (float)fr[(size_t)(psp_first[l] + k) * n + i];
+                    sat |= v >= full;
+                    s += psp_coef[3 * o] * v;
+                    c += psp_coef[3 * o + 1] * v;
+                    a += psp_coef[3 * o + 2] * v;
+                    ++o;
+                }
+                float ph = fast_atan2(s, c);
+                if (ph < 0.0f)
+                    ph += TWO_PI;
+                if (ph >= TWO_PI)
+                    ph = 0.0f;
+                last_ph = ph;
+                mod = sqrt(s * s + c * c);
+                bg = a;
+                const float per = psp_period[l];
+                const float frac = ph / TWO_PI;
+                if (l == 0) {
+                    x = frac * per;
+                    if (x >= top_wrap)
+                        x -= per;
+                } else {
+                    const float t = x / per - frac;
+                    const float kk = rint(t);
+                    if (fabs(t - kk) > tol || mod < ratio_min[l] * prev_mod)
+                        inconsistent = 1;
+                    x = (kk + frac) * per;
+                }
+                prev_mod = mod;
+            }
+            uchar r = signal_reason(sat, bg, mod, full, prm[5], prm[6]);
+            if (r == R_VALID && inconsistent)
+                r = R_UNWRAP;
+            if (r == R_VALID && (x < -0.5f || x > extent - 0.5f))
+                r = R_OUTSIDE;
+            coord[i] = r == R_VALID ? x : NAN;
+            modulation[i] = mod;
+            reason[i] = r;
+            if (phase)
+                phase[i] = last_ph;
+            if (mean)
+                mean[i] = bg;
+        }
+        return;
+    }
+    int16 sat = (int16)(0), inconsistent = (int16)(0);
+    float16 x = (float16)(0.0f), prev_mod = (float16)(0.0f), mod = (float16)(0.0f),
+            bg = (float16)(0.0f), last_ph = (float16)(0.0f);
+    int o = 0;
 #pragma unroll
     for (int l = 0; l < PSP_NLEV; ++l) {
-        float s = 0.0f, c = 0.0f, a = 0.0f;
+        float16 s = (float16)(0.0f), c = (float16)(0.0f), a = (float16)(0.0f);
 #pragma unroll
         for (int k = 0; k < psp_steps[l]; ++k) {
-            const float v = (float)fr[(size_t)(psp_first[l] + k) * n + i];
+            const float16 v =
+                convert_float16(vload16(0, fr + (size_t)(psp_first[l] + k) * n + base));
             sat |= v >= full;
             s += psp_coef[3 * o] * v;
             c += psp_coef[3 * o + 1] * v;
             a += psp_coef[3 * o + 2] * v;
             ++o;
         }
-        float ph = fast_atan2(s, c);
-        if (ph < 0.0f)
-            ph += TWO_PI;
-        if (ph >= TWO_PI)
-            ph = 0.0f;
+        float16 ph = fast_atan2_16(s, c);
+        ph = select(ph, ph + TWO_PI, ph < 0.0f);
+        ph = select(ph, (float16)(0.0f), ph >= TWO_PI);
+        last_ph = ph;
         mod = sqrt(s * s + c * c);
         bg = a;
         const float per = psp_period[l];
-        const float frac = ph / TWO_PI;
+        const float16 frac = ph / TWO_PI;
         if (l == 0) {
             x = frac * per;
-            if (x >= top_wrap)
-                x -= per;
+            x = select(x, x - per, x >= top_wrap);
         } else {
-            const float t = x / per - frac;
-            const float kk = rint(t);
-            if (fabs(t - kk) > tol || mod < ratio_min[l] * prev_mod)
-                inconsistent = 1;
+            const float16 t = x / per - frac;
+            const float16 kk = rint(t);
+            inconsistent |= (fabs(t - kk) > tol) | (mod < ratio_min[l] * prev_mod);
             x = (kk + frac) * per;
         }
         prev_mod = mod;
     }
-    uchar r = signal_reason(sat, bg, mod, full, prm[5], prm[6]);
-    if (r == R_VALID && inconsistent)
-        r = R_UNWRAP;
-    if (r == R_VALID && (x < -0.5f || x > extent - 0.5f))
-        r = R_OUTSIDE;
-    coord[i] = r == R_VALID ? x : NAN;
-    modulation[i] = mod;
-    reason[i] = r;
+    int16 r = (int16)(R_VALID);
+    r = select(r, (int16)(R_LOWMOD), mod < prm[6] * full);
+    r = select(r, (int16)(R_SHADOW), bg + mod < prm[5] * full);
+    r = select(r, (int16)(R_SATURATED), sat);
+    r = select(r, (int16)(R_UNWRAP), (r == R_VALID) & inconsistent);
+    r = select(r, (int16)(R_OUTSIDE), (r == R_VALID) & ((x < -0.5f) | (x > extent - 0.5f)));
+    vstore16(select((float16)(NAN), x, r == R_VALID), 0, coord + base);
+    vstore16(mod, 0, modulation + base);
+    vstore16(convert_uchar16(r), 0, reason + base);
+    if (phase)
+        vstore16(last_ph, 0, phase + base);
+    if (mean)
+        vstore16(bg, 0, mean + base);
 }
 #endif

@@ -2,6 +2,7 @@
 // (zero-copy where the device shares host memory), argument tables, launch, read back.
 #include "ocl/ocl_decode.hpp"
 
+#include "core/aligned.hpp"
 #include "core/error.hpp"
 #include "decode/phase.hpp"
 
@@ -135,15 +136,16 @@ struct PhaseOutputs {
 };
 void alloc_outputs(Runtime &rt, cv::Size sz, cv::Mat &coord, cv::Mat &mod, cv::Mat &phase,
                    cv::Mat &mean, cv::Mat &reason, bool aux, PhaseOutputs &o) {
-    coord.create(sz, CV_32F);
-    mod.create(sz, CV_32F);
-    reason.create(sz, CV_8U);
+    // Page-aligned, so devices sharing host memory write into them without a copy.
+    core::create_aligned(coord, sz, CV_32F);
+    core::create_aligned(mod, sz, CV_32F);
+    core::create_aligned(reason, sz, CV_8U);
     make_output(rt, o.coord, coord);
     make_output(rt, o.mod, mod);
     make_output(rt, o.reason, reason);
     if (aux) {
-        phase.create(sz, CV_32F);
-        mean.create(sz, CV_32F);
+        core::create_aligned(phase, sz, CV_32F);
+        core::create_aligned(mean, sz, CV_32F);
         make_output(rt, o.phase, phase);
         make_output(rt, o.mean, mean);
     } else {
@@ -163,7 +165,8 @@ void sync_outputs(Runtime &rt, PhaseOutputs &o, cv::Mat &coord, cv::Mat &mod, cv
 
 void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &frames,
          const decode::DecodeParams &p, const std::vector<float> &ratio_min, cv::Mat &coord,
-         cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason, bool aux) {
+         cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason, bool aux,
+         bool specialise) {
     const auto lv = axis_levels(set, axis);
     if (lv.empty())
         throw Error("psp: no levels for this axis");
@@ -189,7 +192,7 @@ void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &fr
     bool all_linear = true;
     for (const auto *l : lv)
         all_linear &= decode::algorithm_is_linear(l->algorithm);
-    if (all_linear && !aux) {
+    if (all_linear && specialise) {
         // The layout as build-time constants: one program per layout, cached.
         std::ostringstream d;
         d.precision(9);
@@ -213,7 +216,7 @@ void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &fr
         list("PSP_STEPS", steps, lv.size());
         list("PSP_PERIODS", period, lv.size());
         list("PSP_COEFS", coef, t.coef.size());
-        cl_kernel k = rt.specialized_kernel(d.str(), "psp_fixed");
+        cl_kernel k = rt.specialized_kernel(d.str(), "psp_fixed16");
         arg_mem(k, 0, fb.buf);
         arg(k, 1, static_cast<cl_int>(fb.npix));
         arg_mem(k, 2, bprm);
@@ -221,7 +224,9 @@ void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &fr
         arg_mem(k, 4, o.coord);
         arg_mem(k, 5, o.mod);
         arg_mem(k, 6, o.reason);
-        launch(rt, k, fb.npix);
+        arg_mem(k, 7, o.phase);
+        arg_mem(k, 8, o.mean);
+        launch(rt, k, (fb.npix + 15) / 16); // 16 pixels per work-item
         sync_outputs(rt, o, coord, modulation, phase, mean, reason);
         check(clFinish(rt.queue()), "clFinish");
         return;
@@ -315,8 +320,8 @@ void gray(Runtime &rt, const PatternSet &set, const patterns::GrayBlock &block,
           cv::Mat &reason) {
     FrameBuffer fb;
     upload_frames(rt, frames, fb);
-    code.create(frames.size(), CV_32S);
-    reason.create(frames.size(), CV_8U);
+    core::create_aligned(code, frames.size(), CV_32S);
+    core::create_aligned(reason, frames.size(), CV_8U);
     Buffer bcode, breason;
     gray_on(rt, set, block, fb, frames.full_scale(), p, code, reason, bcode, breason);
     sync_output(rt, bcode, code);
@@ -336,7 +341,9 @@ void gray_psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStac
         throw Error("gray-psp: one gray block and one level per axis expected");
     FrameBuffer fb;
     upload_frames(rt, frames, fb);
-    cv::Mat code(frames.size(), CV_32S), greason(frames.size(), CV_8U);
+    cv::Mat code, greason;
+    core::create_aligned(code, frames.size(), CV_32S);
+    core::create_aligned(greason, frames.size(), CV_8U);
     Buffer bcode, bgreason;
     gray_on(rt, set, *g, fb, frames.full_scale(), p, code, greason, bcode, bgreason);
     const LevelTables t = level_tables(lv);

@@ -8,12 +8,12 @@
 
 namespace fringe::ocl {
 
-// `aux` false skips the phase and mean outputs (they stay empty), as a scan needs only the
-// coordinate, modulation and reason.
+// `aux` false skips the phase and mean outputs (they stay empty). `specialise`: use the kernel
+// built for this layout (all levels linear) rather than the generic one.
 void psp(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
          const io::FrameStack &frames, const decode::DecodeParams &p,
          const std::vector<float> &ratio_min, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
-         cv::Mat &mean, cv::Mat &reason, bool aux = true);
+         cv::Mat &mean, cv::Mat &reason, bool aux = true, bool specialise = true);
 void heterodyne(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
                 const io::FrameStack &frames, const decode::DecodeParams &p, cv::Mat &coord,
                 cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
