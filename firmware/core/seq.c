@@ -52,6 +52,8 @@ proto_status_t core_seq_validate(uint16_t *detail) {
         *detail = i;
         if (s->flags & (uint16_t)~PROTO_STEP_FLAGS_MASK)
             return PROTO_ERR_STEP_FLAGS;
+        if (s->flags == 0)
+            return PROTO_ERR_STEP_FLAGS; /* a step that does nothing is a mistake */
         if (g_core.mode == PROTO_MODE_SLAVE &&
             (s->flags & (PROTO_STEP_PROJ_TRIG | PROTO_STEP_WAIT_VSYNC)))
             return PROTO_ERR_STEP_FLAGS; /* the projector runs itself; every step waits */

@@ -158,6 +158,9 @@ static void test_reserved_step_flags(void **state) {
 
 static void test_inconsistent_flags(void **state) {
     (void)state;
+    steps[2].flags = 0; /* no action at all */
+    expect(fake_upload(steps, 10, PROTO_MODE_MASTER, 1, 40), PROTO_ERR_STEP_FLAGS, 2);
+    steps[2] = good_step(2);
     steps[4].flags = PROTO_STEP_WAIT_VSYNC | PROTO_STEP_SET_INDEX; /* waiting without camera */
     expect(fake_upload(steps, 10, PROTO_MODE_MASTER, 1, 40), PROTO_ERR_STEP_FLAGS, 4);
     steps[4] = good_step(4);
