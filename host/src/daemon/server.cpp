@@ -2,6 +2,7 @@
 #include "daemon/server.hpp"
 
 #include "daemon/log.hpp"
+#include "gpio/gpio.hpp"
 #include "scan/job.hpp"
 
 #include <algorithm>
@@ -75,6 +76,8 @@ struct Server::Impl {
     int listen_fd = -1, wake_fd = -1;
     std::vector<Conn> conns;
     std::unique_ptr<scan::Scanner> scanner;
+    std::unique_ptr<gpio::Lines> lines; // optional host GPIO (BOOT0/NRST, trigger monitors)
+    std::string gpio_error;
     std::string scanner_error;
     std::thread worker;
     std::atomic<bool> busy{false}, cancel{false}, stop{false};
@@ -308,6 +311,24 @@ struct Server::Impl {
             } else {
                 send(c, {{"ok", false}, {"final", true}, {"error", "no scan is running"}});
             }
+        } else if (cmd == "reset-controller") {
+            // Hardware reset through NRST (a controller that stopped answering).
+            if (busy) {
+                send(c, {{"ok", false}, {"final", true}, {"error", "busy: a scan is running"}});
+            } else if (!lines) {
+                send(c, {{"ok", false},
+                         {"final", true},
+                         {"error", "no gpio lines configured" +
+                                       (gpio_error.empty() ? std::string() : ": " + gpio_error)}});
+            } else {
+                try {
+                    gpio::reset_controller(*lines);
+                    log(kWarning, "controller reset through NRST");
+                    send(c, {{"ok", true}, {"final", true}});
+                } catch (const std::exception &e) {
+                    send(c, {{"ok", false}, {"final", true}, {"error", e.what()}});
+                }
+            }
         } else if (cmd == "watch") {
             c.watching = true;
             send(c, {{"ok", true}, {"event", "watching"}});
@@ -321,7 +342,8 @@ struct Server::Impl {
             send(c, {{"ok", false},
                      {"final", true},
                      {"error", "unknown command '" + cmd +
-                                   "' (ping, status, devices, scan, cancel, watch, result)"}});
+                                   "' (ping, status, devices, scan, cancel, watch, result, "
+                                   "reset-controller)"}});
         }
     }
 
@@ -460,6 +482,14 @@ int Server::run() {
     s.listen_socket();
     log(kInfo, "fringed listening on " + s.cfg.socket + " (controller " + s.cfg.scanner.controller +
                    ", camera " + s.cfg.scanner.camera + ", output " + s.cfg.output_dir + ")");
+    if (!s.cfg.gpio.empty()) {
+        try {
+            s.lines = gpio::open_gpiod(gpio::parse_line_config(s.cfg.gpio));
+        } catch (const std::exception &e) {
+            s.gpio_error = e.what();
+            log(kErr, std::string("gpio unavailable: ") + e.what());
+        }
+    }
     s.ensure_scanner(); // start the sim bench / open devices now; retried on demand
     sd_notify("READY=1\nSTATUS=idle");
     s.status_line = "idle";
