@@ -4,6 +4,12 @@
 #include "link/client.hpp"
 #include "link/fake_device.hpp"
 #include "link/transport.hpp"
+#include "scan/bench.hpp"
+
+#include <chrono>
+#include <fstream>
+#include <thread>
+#include <unistd.h>
 
 #include <cstring>
 #include <string>
@@ -216,6 +222,41 @@ void test_disconnect(void **) {
     assert_true(lost);
 }
 
+// The serial transport end to end: the sim firmware's pty is a real tty (termios raw 8N1).
+void test_serial_to_sim_pty(void **) {
+    const char *sim = "build/bin/fringe-trigger-sim";
+    if (access(sim, X_OK) != 0) {
+        std::fprintf(stderr, "skipping: %s not built\n", sim);
+        skip();
+        return;
+    }
+    char tmpl[] = "/tmp/fringe-pty-XXXXXX";
+    std::string dir = mkdtemp(tmpl);
+    std::string log = dir + "/sim.log";
+    std::string pty;
+    {
+        scan::ChildProcess p({sim, "--socket", dir + "/s.sock", "--pty", "--virtual-time"}, log);
+        for (int i = 0; i < 200 && pty.empty(); i++) {
+            std::this_thread::sleep_for(std::chrono::milliseconds(10));
+            std::ifstream in(log);
+            std::string line;
+            while (std::getline(in, line))
+                if (line.rfind("pty: ", 0) == 0)
+                    pty = line.substr(5);
+        }
+        assert_false(pty.empty());
+        Client c(open_transport("serial:" + pty + "@921600"), fast());
+        proto_info_t info = c.hello();
+        assert_string_equal(info.board, "sim");
+        c.upload(steps(100), PROTO_MODE_MASTER, 1); // two chunks through the tty
+        assert_int_equal(c.status().state, PROTO_STATE_ARMED);
+        std::string e = error_of([&] { open_transport("serial:" + pty + "@12345"); });
+        assert_true(e.find("baud rate 12345 is not supported") != std::string::npos);
+    }
+    std::string cmd = "rm -rf " + dir;
+    assert_int_equal(std::system(cmd.c_str()), 0);
+}
+
 } // namespace
 
 int main() {
@@ -228,6 +269,7 @@ int main() {
         cmocka_unit_test(test_upload),
         cmocka_unit_test(test_events_and_gaps),
         cmocka_unit_test(test_disconnect),
+        cmocka_unit_test(test_serial_to_sim_pty),
     };
     return cmocka_run_group_tests_name("link", tests, nullptr, nullptr);
 }
