@@ -73,6 +73,7 @@ struct Daemon {
         pid = ::fork();
         if (pid == 0) {
             ::setenv("NOTIFY_SOCKET", notify.c_str(), 1);
+            ::setenv("WATCHDOG_USEC", "200000", 1); // WATCHDOG=1 expected every 100 ms
             std::vector<char *> a;
             for (auto &s : argv)
                 a.push_back(const_cast<char *>(s.c_str()));
@@ -179,6 +180,10 @@ void test_scan_and_requests(void **) {
         return skip();
     Daemon d("a", {});
     assert_true(d.wait_ready());
+    bool kicked = false;
+    for (int i = 0; i < 20 && !kicked; i++)
+        kicked = d.notification(100).find("WATCHDOG=1") != std::string::npos;
+    assert_true(kicked);
     struct stat st {};
     assert_int_equal(::stat(d.sock.c_str(), &st), 0);
     assert_int_equal(st.st_mode & 0777, 0660);
