@@ -42,7 +42,7 @@ done
 
 echo
 echo "== 1. opaque sphere on a plane, psp, through the daemon"
-"$F" scan --socket "$SOCK" --method psp --out sphere-psp --quiet
+"$F" scan --socket "$SOCK" --method psp --out "$PWD/$OUT/sphere-psp" --quiet
 "$F" view --cloud "$OUT/sphere-psp/cloud.ply" --out "$OUT/sphere-psp/view.png"
 "$F" evaluate --cloud "$OUT/sphere-psp/cloud.ply" --scene sphere-on-plane --bench-rig ${W}x${H} \
   --json "$OUT/sphere-psp/accuracy.json" | tee "$OUT/sphere-psp/accuracy.txt"
