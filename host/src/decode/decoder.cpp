@@ -103,13 +103,13 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
                 ftp_decode(set, frames, p, coord, mod, phase, mean, reason);
                 break;
         }
-        // A pixel is valid only when every coded axis is.
-        for (int y = 0; y < sz.height; ++y)
-            for (int x = 0; x < sz.width; ++x) {
-                auto &r = res.reason.at<unsigned char>(y, x);
-                if (r == kValid)
-                    r = reason.at<unsigned char>(y, x);
-            }
+        // A pixel is valid only when every coded axis is (the first reason found is kept).
+        for (int y = 0; y < sz.height; ++y) {
+            auto *dst = res.reason.ptr<unsigned char>(y);
+            const auto *src = reason.ptr<unsigned char>(y);
+            for (int x = 0; x < sz.width; ++x)
+                dst[x] = dst[x] == kValid ? src[x] : dst[x];
+        }
         if (axis == Axis::X)
             res.proj_x = coord;
         else
@@ -127,22 +127,27 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
         cv::Mat peak;
         cv::dilate(res.modulation, peak, cv::Mat::ones(3, 3, CV_8U));
         const float k = static_cast<float>(p.edge_modulation_ratio);
-        for (int y = 0; y < sz.height; ++y)
-            for (int x = 0; x < sz.width; ++x) {
-                auto &r = res.reason.at<unsigned char>(y, x);
-                if (r == kValid && res.modulation.at<float>(y, x) < k * peak.at<float>(y, x))
-                    r = kMixedPixel;
-            }
+        for (int y = 0; y < sz.height; ++y) {
+            auto *r = res.reason.ptr<unsigned char>(y);
+            const auto *m = res.modulation.ptr<float>(y);
+            const auto *pk = peak.ptr<float>(y);
+            for (int x = 0; x < sz.width; ++x)
+                if (r[x] == kValid && m[x] < k * pk[x])
+                    r[x] = kMixedPixel;
+        }
     }
     // Drop coordinates of pixels another axis (or the edge test) rejected.
     const float nan = std::numeric_limits<float>::quiet_NaN();
     for (cv::Mat *m : {&res.proj_x, &res.proj_y}) {
         if (m->empty())
             continue;
-        for (int y = 0; y < sz.height; ++y)
+        for (int y = 0; y < sz.height; ++y) {
+            const auto *r = res.reason.ptr<unsigned char>(y);
+            auto *c = m->ptr<float>(y);
             for (int x = 0; x < sz.width; ++x)
-                if (res.reason.at<unsigned char>(y, x) != kValid)
-                    m->at<float>(y, x) = nan;
+                if (r[x] != kValid)
+                    c[x] = nan;
+        }
     }
     return res;
 }
