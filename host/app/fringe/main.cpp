@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
+#include <string>
 
 namespace fringe::cli {
 std::vector<Command> &registry() {
@@ -38,7 +39,12 @@ int main(int argc, char **argv) {
             try {
                 return c.run(argc - 1, argv + 1);
             } catch (const std::exception &e) {
-                std::fprintf(stderr, "fringe %s: %s\n", argv[1], e.what());
+                // One line on stderr, whatever the message (library texts may hold newlines).
+                std::string msg = e.what();
+                for (char &ch : msg)
+                    if (ch == '\n' || ch == '\r')
+                        ch = ' ';
+                std::fprintf(stderr, "fringe %s: %s\n", argv[1], msg.c_str());
                 return 1;
             }
         }
