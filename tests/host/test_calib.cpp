@@ -483,6 +483,17 @@ void test_check_pose(void **) {
     assert_false(none.found);
     assert_false(none.adds_information);
     assert_true(none.message.find("board not found") != std::string::npos);
+    io::FrameStack shortstack = g->frames[0];
+    shortstack.frames.pop_back();
+    const auto short_check = calib::check_pose(shortstack, calib_set(), board(), {});
+    assert_false(short_check.found);
+    assert_true(short_check.message.find("39 frames captured, the calib set has 40") !=
+                std::string::npos);
+    io::FrameStack odd = g->frames[0];
+    odd.frames[5] = cv::Mat(10, 10, CV_8U, cv::Scalar(0));
+    const auto odd_check = calib::check_pose(odd, calib_set(), board(), {});
+    assert_false(odd_check.found);
+    assert_true(odd_check.message.find("frame_0005.png") != std::string::npos);
 }
 
 // ---- files and command line --------------------------------------------------------------------

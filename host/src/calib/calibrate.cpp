@@ -372,8 +372,21 @@ ViewData process_view(const std::string &name, const io::FrameStack &frames,
     v.name = name;
     v.camera_size = frames.size();
     try {
-        if (set.white_frame < 0 || set.white_frame >= static_cast<int>(frames.frames.size()))
-            throw Error("the pattern set has no white frame among the captured frames");
+        const int expected = patterns::expected_frames(set, "calib set");
+        if (static_cast<int>(frames.frames.size()) != expected)
+            throw Error(std::to_string(frames.frames.size()) +
+                        " frames captured, the calib set has " + std::to_string(expected));
+        for (size_t i = 0; i < frames.frames.size(); ++i) {
+            const cv::Mat &f = frames.frames[i];
+            if (f.empty() || f.size() != frames.frames[0].size() || f.channels() != 1 ||
+                (f.depth() != CV_8U && f.depth() != CV_16U) ||
+                f.depth() != frames.frames[0].depth() ||
+                (f.depth() == CV_16U) != (frames.bits == 16))
+                throw Error(io::frame_name(static_cast<int>(i)) +
+                            ": empty, or not of the size and bit depth of frame 0");
+        }
+        if (set.white_frame < 0)
+            throw Error("the pattern set has no white frame");
         v.board =
             detect_board(board, frames.frames[static_cast<size_t>(set.white_frame)], p.detect);
         if (!v.board.found()) {
