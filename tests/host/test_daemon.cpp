@@ -175,6 +175,28 @@ json read_until(int fd, const std::function<bool(const json &)> &want, int timeo
     return nullptr;
 }
 
+// Whether a live process has `arg` among its arguments (zombies have an empty cmdline).
+bool process_with_argument(const std::string &arg) {
+    for (const auto &e : fs::directory_iterator("/proc")) {
+        const std::string name = e.path().filename();
+        if (name.find_first_not_of("0123456789") != std::string::npos)
+            continue;
+        FILE *f = std::fopen((e.path() / "cmdline").c_str(), "rb");
+        if (!f)
+            continue;
+        char buf[4096];
+        size_t n = std::fread(buf, 1, sizeof buf, f);
+        std::fclose(f);
+        for (size_t i = 0; i < n;) {
+            size_t len = ::strnlen(buf + i, n - i);
+            if (std::string(buf + i, len) == arg)
+                return true;
+            i += len + 1;
+        }
+    }
+    return false;
+}
+
 void test_scan_and_requests(void **) {
     if (!have_binaries())
         return skip();
@@ -227,9 +249,18 @@ void test_scan_and_requests(void **) {
     d.start({});
     assert_true(d.wait_ready());
     assert_true(d.call({{"cmd", "ping"}})["ok"].get<bool>());
-    // A daemon killed hard leaves a stale socket: the next one takes it over.
+    // A daemon killed hard leaves a stale socket: the next one takes it over. Its sim bench
+    // firmware goes with it.
+    std::string uri = d.call({{"cmd", "status"}})["controller"]["uri"];
+    assert_true(process_with_argument(uri.substr(5)));
     d.kill_hard();
     assert_true(fs::exists(d.sock));
+    bool gone = false;
+    for (int i = 0; i < 100 && !gone; i++) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+        gone = !process_with_argument(uri.substr(5));
+    }
+    assert_true(gone);
     d.start({});
     assert_true(d.wait_ready());
     fin = d.call({{"cmd", "scan"}, {"out", "after-restart"}});

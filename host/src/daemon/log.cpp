@@ -51,7 +51,9 @@ bool sd_notify(const std::string &state) {
     if (fd < 0)
         return false;
     socklen_t salen = static_cast<socklen_t>(offsetof(sockaddr_un, sun_path) + len);
-    ssize_t n = ::sendto(fd, state.data(), state.size(), MSG_NOSIGNAL,
+    // Never blocks: a service manager (or a test) that does not drain its socket must not stall
+    // the daemon's loop; a notification that does not fit is dropped.
+    ssize_t n = ::sendto(fd, state.data(), state.size(), MSG_NOSIGNAL | MSG_DONTWAIT,
                          reinterpret_cast<sockaddr *>(&sa), salen);
     ::close(fd);
     return n == static_cast<ssize_t>(state.size());

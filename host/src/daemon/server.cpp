@@ -88,11 +88,17 @@ struct Server::Impl {
     std::string status_line;
     std::chrono::steady_clock::time_point last_watchdog;
 
-    void notify_status(const std::string &s) {
-        if (s != status_line) {
-            status_line = s;
-            sd_notify("STATUS=" + s);
-        }
+    std::chrono::steady_clock::time_point last_status;
+
+    // STATUS= on a change, at most every 250 ms while the text only counts frames.
+    void notify_status(const std::string &s, bool rate_limited = false) {
+        const auto now = std::chrono::steady_clock::now();
+        if (s == status_line ||
+            (rate_limited && now - last_status < std::chrono::milliseconds(250)))
+            return;
+        status_line = s;
+        last_status = now;
+        sd_notify("STATUS=" + s);
     }
 
     void listen_socket() {
@@ -506,8 +512,9 @@ int Server::run() {
         if (s.busy) {
             std::lock_guard<std::mutex> lk(s.mutex);
             s.notify_status("scanning: " + s.progress.value("stage", std::string()) + " " +
-                            std::to_string(s.progress.value("done", 0)) + "/" +
-                            std::to_string(s.progress.value("total", 0)));
+                                std::to_string(s.progress.value("done", 0)) + "/" +
+                                std::to_string(s.progress.value("total", 0)),
+                            true);
         } else {
             s.notify_status("idle");
         }

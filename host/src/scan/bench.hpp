@@ -51,7 +51,9 @@ struct BenchOptions {
 geometry::Calibration bench_rig(int width, int height);
 BenchOptions default_bench(int width = 160, int height = 120);
 
-// Runs a child process; kill() sends SIGKILL, the destructor SIGTERM then SIGKILL.
+// Runs a child process; kill_hard() sends SIGKILL, the destructor SIGTERM then SIGKILL. The child
+// gets SIGTERM when the thread that started it exits (PR_SET_PDEATHSIG), so it never outlives
+// its owner.
 class ChildProcess {
   public:
     ChildProcess(const std::vector<std::string> &argv, const std::string &log_path);
