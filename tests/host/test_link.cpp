@@ -82,6 +82,13 @@ void test_basic_requests(void **) {
     proto_info_t info = c.hello();
     assert_string_equal(info.board, "fake");
     assert_int_equal(info.timer_hz, 1000000);
+    assert_true(controller_warnings(info).empty());
+    info.capabilities |= PROTO_CAP_CLOCK_FALLBACK;
+    info.reset_cause = PROTO_ERR_WATCHDOG;
+    std::vector<std::string> w = controller_warnings(info);
+    assert_int_equal(w.size(), 2);
+    assert_true(w[0].find("internal oscillator") != std::string::npos);
+    assert_true(w[1].find("watchdog") != std::string::npos);
     proto_pong_t p = c.ping(0xABCD1234);
     assert_int_equal(p.token, 0xABCD1234);
     proto_status_report_t s = c.status();

@@ -1,6 +1,7 @@
 /* Boot check of the QEMU firmware image, run by run_qemu_conformance.sh before the conformance
  * client: connects to the USART socket, then
- *   - HELLO -> INFO: board "qemu-netduino2", EMULATED and UART capabilities, no BOOTLOADER,
+ *   - HELLO -> INFO: board "qemu-netduino2", EMULATED, UART and CLOCK_FALLBACK (QEMU has no
+ *     HSE) capabilities, no BOOTLOADER,
  *     1 MHz timer;
  *   - PING twice: device time advances, and by about the wall-clock time between them;
  *   - REBOOT_BOOT: accepted; the emulated board has no ROM bootloader, so it restarts, and a
@@ -165,6 +166,8 @@ int main(int argc, char **argv) {
         CHECK(!strcmp(info.board, "qemu-netduino2"), "board is '%s'", info.board);
         CHECK(info.capabilities & PROTO_CAP_EMULATED, "EMULATED capability missing");
         CHECK(info.capabilities & PROTO_CAP_UART, "UART capability missing");
+        /* QEMU does not model the RCC ready flags: the HSE start times out, HSI is taken. */
+        CHECK(info.capabilities & PROTO_CAP_CLOCK_FALLBACK, "HSI fallback not reported");
         CHECK(!(info.capabilities & PROTO_CAP_BOOTLOADER), "BOOTLOADER claimed under QEMU");
         CHECK(info.timer_hz == 1000000u, "timer_hz %u, expected 1000000", (unsigned)info.timer_hz);
         CHECK(info.build_id != 0, "build id is 0");

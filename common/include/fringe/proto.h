@@ -87,6 +87,10 @@ proto_status_t proto_hello_decode(const uint8_t *p, size_t len, proto_hello_t *m
 #define PROTO_CAP_BOOTLOADER 0x0020u   /* REBOOT_BOOT supported */
 #define PROTO_CAP_VIRTUAL_TIME 0x0040u /* clock is virtual (simulation) */
 #define PROTO_CAP_EMULATED 0x0080u     /* running under an emulator (QEMU) */
+/* A condition, not a feature: the external clock failed at boot and the controller runs on its
+ * internal oscillator (PROTO_ERR_CLOCK_FALLBACK); timer_hz is right for that clock, but its
+ * accuracy is the internal oscillator's (about 1 %), not the crystal's. */
+#define PROTO_CAP_CLOCK_FALLBACK 0x0100u
 #define PROTO_BOARD_LEN 16u
 #define PROTO_UID_LEN 12u
 typedef struct {

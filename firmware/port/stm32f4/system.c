@@ -133,6 +133,8 @@ void hal_system_info(hal_board_info_t *info) {
 #ifdef FRINGE_BOARD_QEMU
     info->capabilities |= PROTO_CAP_EMULATED;
 #endif
+    if (!board_clock.hse_ok)
+        info->capabilities |= PROTO_CAP_CLOCK_FALLBACK;
     uint32_t uid[3];
     board_uid(uid);
     for (unsigned k = 0; k < 12; k++)

@@ -45,6 +45,9 @@ int run(int argc, char **argv) {
         else if (c.value("in_use", false))
             std::printf(" (scanning)");
         std::printf("\n");
+        if (c.contains("warnings"))
+            for (const auto &w : c["warnings"])
+                std::printf("warning: %s\n", w.get<std::string>().c_str());
     }
     if (j.contains("camera"))
         std::printf("camera: %s %dx%d\n", j["camera"].value("name", "?").c_str(),

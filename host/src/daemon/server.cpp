@@ -138,6 +138,9 @@ struct Server::Impl {
                 scanner_error.clear();
                 log(kInfo, "scanner ready: controller " + scanner->controller_uri() + ", camera " +
                                scanner->camera().name());
+                json st = scanner->status();
+                for (const auto &w : st["controller"].value("warnings", json::array()))
+                    log(kWarning, w.get<std::string>());
             } catch (const std::exception &e) {
                 if (scanner_error != e.what())
                     log(kErr, std::string("scanner unavailable: ") + e.what());

@@ -33,6 +33,16 @@ template <typename T, typename Enc> std::vector<std::uint8_t> encode(const T &m,
 
 } // namespace
 
+std::vector<std::string> controller_warnings(const proto_info_t &info) {
+    std::vector<std::string> w;
+    if (info.capabilities & PROTO_CAP_CLOCK_FALLBACK)
+        w.push_back("the controller's external clock failed at boot: it runs on its internal "
+                    "oscillator (timing accuracy about 1 %, check the crystal)");
+    if (info.reset_cause == PROTO_ERR_WATCHDOG)
+        w.push_back("the controller's last reset was its watchdog");
+    return w;
+}
+
 std::string describe_status(std::uint8_t type, std::uint16_t status, std::uint16_t detail) {
     std::string s = std::string(proto_type_str(type)) + ": " +
                     proto_status_str(static_cast<proto_status_t>(status)) + " (status " +

@@ -138,6 +138,10 @@ class Client {
     proto_info_t info_{};
 };
 
+// Conditions of the controller a user should know about, from its INFO (one line each; empty
+// when all is well): a clock fallback to the internal oscillator, a watchdog reset.
+std::vector<std::string> controller_warnings(const proto_info_t &info);
+
 // "ERR_PERIOD at step 17"-style text for a status and its detail.
 std::string describe_status(std::uint8_t type, std::uint16_t status, std::uint16_t detail);
 

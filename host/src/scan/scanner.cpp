@@ -135,6 +135,7 @@ nlohmann::json Scanner::status() {
         j["controller"]["fault"] = proto_status_str(static_cast<proto_status_t>(s.fault));
         j["controller"]["events_lost"] = s.events_lost;
         j["controller"]["strobe_missing"] = s.strobe_missing;
+        j["controller"]["warnings"] = link::controller_warnings(i);
     } catch (const std::exception &e) {
         j["controller"]["connected"] = false;
         j["controller"]["error"] = e.what();
