@@ -147,51 +147,36 @@ json request_to_json(const ScanRequest &r) {
             {"overwrite", r.overwrite}};
 }
 
-ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
-                    const std::function<void(const ScanProgress &)> &progress,
-                    const std::atomic<bool> *cancel) {
-    ScanResult res;
-    json rep;
-    rep["request"] = request_to_json(req);
-    json attempts = json::array();
-    json incidents = json::array();
-    std::string partial;
-    core::StageTimes times;
+namespace {
+
+// Captures one trustworthy frame per image (step i shows image i); throws Cancelled or
+// fringe::Error. `client` is the link in use (for the caller's cleanup); `rep` gets "capture"
+// (and "failed_steps" when steps are left without a frame).
+io::FrameStack capture_frames(const std::vector<cv::Mat> &images, const ScanRequest &req,
+                              ScanEnv &env,
+                              const std::function<void(const ScanProgress &)> &progress,
+                              const std::atomic<bool> *cancel, link::Client *&client, json &rep) {
     auto say = [&](const std::string &stage, int done, int total, const std::string &detail) {
         if (progress)
             progress({stage, done, total, detail});
     };
-    link::Client *client = nullptr;
+    json attempts = json::array();
+    json incidents = json::array();
+    rep["capture"] = {{"attempts", attempts}, {"incidents", incidents}};
+    const int n = static_cast<int>(images.size());
+    if (n < 1 || n > 256)
+        throw Error("scan: " + std::to_string(n) + " patterns; the DMD bus addresses 1..256");
+    if (!env.camera)
+        throw Error("scan: no camera");
+    if (env.load_patterns)
+        env.load_patterns(images);
+    const cv::Size cam_size(env.calib.camera.width, env.calib.camera.height);
+    if (env.camera->size() != cam_size)
+        throw Error("scan: camera " + env.camera->name() + " delivers " +
+                    std::to_string(env.camera->size().width) + "x" +
+                    std::to_string(env.camera->size().height) + " but the calibration is for " +
+                    std::to_string(cam_size.width) + "x" + std::to_string(cam_size.height));
     try {
-        core::Stopwatch sw;
-        if (req.out_dir.empty())
-            throw Error("scan: no output folder given");
-        if (!env.camera)
-            throw Error("scan: no camera");
-        const fs::path out = fs::absolute(req.out_dir);
-        partial = out.string() + ".partial";
-        if (fs::exists(out) && !req.overwrite)
-            throw Error("scan: " + out.string() +
-                        " already exists (remove it or ask to overwrite)");
-        const decode::Device device = parse_device(req.device);
-        say("prepare", 0, 0, "patterns");
-        const patterns::PatternSet set =
-            make_set(req, env.calib.projector.width, env.calib.projector.height);
-        const std::vector<cv::Mat> images = patterns::render_patterns(set);
-        const int n = static_cast<int>(images.size());
-        if (n < 1 || n > 256)
-            throw Error("scan: " + std::to_string(n) + " patterns; the DMD bus addresses 1..256");
-        if (env.load_patterns)
-            env.load_patterns(images);
-        const cv::Size cam_size(env.calib.camera.width, env.calib.camera.height);
-        if (env.camera->size() != cam_size)
-            throw Error("scan: camera " + env.camera->name() + " delivers " +
-                        std::to_string(env.camera->size().width) + "x" +
-                        std::to_string(env.camera->size().height) + " but the calibration is for " +
-                        std::to_string(cam_size.width) + "x" + std::to_string(cam_size.height));
-        times.add("prepare", sw.elapsed_ms());
-        sw.reset();
-
         std::map<int, camera::Frame> got; // step -> frame
         std::map<int, std::string> last_reason;
         std::vector<int> pending(static_cast<size_t>(n));
@@ -379,8 +364,6 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
                 need_setup = true;
             }
         }
-        times.add("capture", sw.elapsed_ms());
-        sw.reset();
         rep["capture"] = {
             {"patterns", n},        {"period_us", period},    {"exposure_us", req.exposure_us},
             {"attempts", attempts}, {"incidents", incidents}, {"camera", env.camera->name()}};
@@ -395,9 +378,6 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
             rep["failed_steps"] = fl;
             throw Error("scan failed: " + what);
         }
-        // Decode the frames in memory.
-        check_cancel(cancel);
-        say("decode", n, n, "");
         io::FrameStack stack;
         stack.bits = got.begin()->second.bits;
         for (int i = 0; i < n; i++) {
@@ -407,6 +387,94 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
                             " and " + std::to_string(f.bits) + ")");
             stack.frames.push_back(f.image);
         }
+        return stack;
+    } catch (...) {
+        if (!rep["capture"].contains("patterns"))
+            rep["capture"] = {{"attempts", attempts}, {"incidents", incidents}};
+        throw;
+    }
+}
+
+// Outputs idle and the camera stopped after a failed or cancelled capture.
+void idle_devices(link::Client *client, ScanEnv &env) {
+    if (client) {
+        try {
+            client->stop();
+        } catch (const std::exception &) {
+        }
+    }
+    if (env.camera) {
+        try {
+            env.camera->stop();
+        } catch (const std::exception &) {
+        }
+    }
+}
+
+} // namespace
+
+CaptureResult capture_patterns(const std::vector<cv::Mat> &images, const ScanRequest &req,
+                               ScanEnv &env,
+                               const std::function<void(const ScanProgress &)> &progress,
+                               const std::atomic<bool> *cancel) {
+    CaptureResult res;
+    json rep;
+    link::Client *client = nullptr;
+    try {
+        res.frames = capture_frames(images, req, env, progress, cancel, client, rep);
+        res.ok = true;
+    } catch (const Cancelled &) {
+        res.cancelled = true;
+        res.error = "capture cancelled";
+    } catch (const std::exception &e) {
+        res.error = e.what();
+    }
+    if (!res.ok)
+        idle_devices(client, env);
+    res.capture = rep["capture"];
+    if (rep.contains("failed_steps"))
+        res.capture["failed_steps"] = rep["failed_steps"];
+    return res;
+}
+
+ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
+                    const std::function<void(const ScanProgress &)> &progress,
+                    const std::atomic<bool> *cancel) {
+    ScanResult res;
+    json rep;
+    rep["request"] = request_to_json(req);
+    std::string partial;
+    core::StageTimes times;
+    auto say = [&](const std::string &stage, int done, int total, const std::string &detail) {
+        if (progress)
+            progress({stage, done, total, detail});
+    };
+    link::Client *client = nullptr;
+    try {
+        core::Stopwatch sw;
+        if (req.out_dir.empty())
+            throw Error("scan: no output folder given");
+        if (!env.camera)
+            throw Error("scan: no camera");
+        const fs::path out = fs::absolute(req.out_dir);
+        partial = out.string() + ".partial";
+        if (fs::exists(out) && !req.overwrite)
+            throw Error("scan: " + out.string() +
+                        " already exists (remove it or ask to overwrite)");
+        const decode::Device device = parse_device(req.device);
+        say("prepare", 0, 0, "patterns");
+        const patterns::PatternSet set =
+            make_set(req, env.calib.projector.width, env.calib.projector.height);
+        const std::vector<cv::Mat> images = patterns::render_patterns(set);
+        const int n = static_cast<int>(images.size());
+        times.add("prepare", sw.elapsed_ms());
+        sw.reset();
+        io::FrameStack stack = capture_frames(images, req, env, progress, cancel, client, rep);
+        times.add("capture", sw.elapsed_ms());
+        sw.reset();
+        // Decode the frames in memory.
+        check_cancel(cancel);
+        say("decode", n, n, "");
         decode::Reconstruction r = decode::reconstruct(set, stack, env.calib, device);
         for (const auto &s : r.times.stages)
             times.add(s.first, s.second);
@@ -436,6 +504,7 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
         rep["point_count"] = points;
         rep["device"] = r.device;
         rep["depth_range_mm"] = {range[0], range[1]};
+        const cv::Size cam_size(env.calib.camera.width, env.calib.camera.height);
         rep["camera"] = {
             {"width", cam_size.width}, {"height", cam_size.height}, {"bits", stack.bits}};
         json st = json::object();
@@ -458,18 +527,7 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
         res.error = e.what();
     }
     if (!res.ok) {
-        if (client) {
-            try {
-                client->stop(); // outputs idle
-            } catch (const std::exception &) {
-            }
-        }
-        if (env.camera) {
-            try {
-                env.camera->stop();
-            } catch (const std::exception &) {
-            }
-        }
+        idle_devices(client, env); // outputs idle
         if (!partial.empty()) {
             std::error_code ec;
             fs::remove_all(partial, ec);
@@ -477,7 +535,7 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
         rep["status"] = res.cancelled ? "cancelled" : "failed";
         rep["error"] = res.error;
         if (!rep.contains("capture"))
-            rep["capture"] = {{"attempts", attempts}, {"incidents", incidents}};
+            rep["capture"] = {{"attempts", json::array()}, {"incidents", json::array()}};
     }
     res.report = rep;
     return res;

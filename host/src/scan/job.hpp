@@ -11,6 +11,7 @@
 
 #include "camera/camera.hpp"
 #include "geometry/calibration.hpp"
+#include "io/frames.hpp"
 #include "link/client.hpp"
 
 #include <nlohmann/json.hpp>
@@ -77,5 +78,20 @@ struct ScanResult {
 ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
                     const std::function<void(const ScanProgress &)> &progress,
                     const std::atomic<bool> *cancel);
+
+// The capture half of a scan, for jobs that decode otherwise (the guided calibration of the
+// daemon): one trustworthy frame per image (step i shows image i on DMD index i), with the same
+// retries, strobe proof, reconnects and cancel. Never throws for capture failures.
+struct CaptureResult {
+    bool ok = false;
+    bool cancelled = false;
+    std::string error;      // one line when !ok
+    io::FrameStack frames;  // in image order (ok only)
+    nlohmann::json capture; // the "capture" part of a scan report (attempts, incidents, ...)
+};
+CaptureResult capture_patterns(const std::vector<cv::Mat> &images, const ScanRequest &req,
+                               ScanEnv &env,
+                               const std::function<void(const ScanProgress &)> &progress,
+                               const std::atomic<bool> *cancel);
 
 } // namespace fringe::scan
