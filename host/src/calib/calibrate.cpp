@@ -589,7 +589,7 @@ CalibResult run_calibration(const BoardSpec &board, const std::string &patterns_
         throw Error(views_dir + ": --views is not a directory");
     std::vector<std::string> dirs;
     for (const auto &e : fs::directory_iterator(views_dir, ec))
-        if (e.is_directory())
+        if (e.is_directory() && e.path().filename().string()[0] != '.') // .patterns, .rejected
             dirs.push_back(e.path().string());
     if (ec)
         throw Error(views_dir + ": cannot list the directory (" + ec.message() + ")");

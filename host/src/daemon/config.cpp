@@ -79,7 +79,15 @@ void apply_setting(DaemonConfig &c, const std::string &key, const std::string &v
         s.sim_width = to_int(value, key, where, 16, 4096);
     else if (key == "sim_height")
         s.sim_height = to_int(value, key, where, 16, 4096);
-    else if (key == "sim_drop_strobe_every")
+    else if (key == "sim_scene") {
+        try {
+            if (!value.empty())
+                render::load_scene(value); // a bad scene stops the daemon now, not at a scan
+        } catch (const std::exception &e) {
+            throw Error(where + ": sim_scene: " + e.what());
+        }
+        s.sim_scene = value;
+    } else if (key == "sim_drop_strobe_every")
         f.drop_strobe_every = to_int(value, key, where, 0, 1000000);
     else if (key == "sim_drop_frame_every")
         f.drop_frame_every = to_int(value, key, where, 0, 1000000);

@@ -1,6 +1,7 @@
 // The fringed control server: see server.hpp and README.md.
 #include "daemon/server.hpp"
 
+#include "calib/guided.hpp"
 #include "daemon/log.hpp"
 #include "gpio/gpio.hpp"
 #include "scan/job.hpp"
@@ -14,6 +15,7 @@
 #include <deque>
 #include <filesystem>
 #include <mutex>
+#include <set>
 #include <thread>
 
 #include <fcntl.h>
@@ -55,6 +57,14 @@ sockaddr_un unix_addr(const std::string &path) {
     return sa;
 }
 
+// Error text on one line (OpenCV and multi-view messages may hold line breaks).
+std::string one_line(std::string s) {
+    for (auto &ch : s)
+        if (ch == '\n' || ch == '\r')
+            ch = ' ';
+    return s;
+}
+
 std::string timestamp_name() {
     std::time_t t = std::time(nullptr);
     std::tm tm{};
@@ -82,7 +92,8 @@ struct Server::Impl {
     std::thread worker;
     std::atomic<bool> busy{false}, cancel{false}, stop{false};
     int scan_id = 0;
-    std::mutex mutex; // events, progress, last_result
+    std::string job = "scan"; // the running (or last) job: scan, calib-pose, calib-finish
+    std::mutex mutex;         // events, progress, last_result
     std::deque<json> events;
     json progress, last_result;
     std::string status_line;
@@ -168,6 +179,8 @@ struct Server::Impl {
         j["ok"] = true;
         j["final"] = true;
         j["state"] = busy ? "scanning" : "idle";
+        if (busy)
+            j["job"] = job;
         {
             std::lock_guard<std::mutex> lk(mutex);
             if (busy)
@@ -189,12 +202,8 @@ struct Server::Impl {
     }
 
     void start_scan(Conn &c, const json &req) {
-        if (busy) {
-            send(c, {{"ok", false},
-                     {"final", true},
-                     {"error", "busy: scan " + std::to_string(scan_id) + " is running"}});
-            return;
-        }
+        if (busy)
+            return refuse(c, busy_error());
         json r = req;
         r.erase("cmd");
         if (!r.contains("method"))
@@ -226,33 +235,11 @@ struct Server::Impl {
                      {"error", "scanner unavailable: " + scanner_error}});
             return;
         }
-        if (worker.joinable())
-            worker.join();
-        const int id = ++scan_id;
-        busy = true;
-        cancel = false;
-        {
-            std::lock_guard<std::mutex> lk(mutex);
-            progress = {{"id", id}, {"stage", "prepare"}, {"out", sr.out_dir}};
-        }
-        send(c, {{"ok", true}, {"event", "accepted"}, {"id", id}, {"out", sr.out_dir}});
-        log(kInfo, "scan " + std::to_string(id) + ": " + sr.method + " -> " + sr.out_dir);
-        int requester = c.fd;
-        worker = std::thread([this, sr, id, requester] {
+        const std::string out = sr.out_dir;
+        start_job(c, "scan", out, [this, sr](int id, const ProgressFn &on_progress) {
             scan::ScanEnv env = scanner->env();
-            auto on_progress = [&](const scan::ScanProgress &p) {
-                json ev = {{"event", "progress"}, {"id", id},         {"stage", p.stage},
-                           {"done", p.done},      {"total", p.total}, {"detail", p.detail}};
-                std::lock_guard<std::mutex> lk(mutex);
-                progress = ev;
-                progress["out"] = sr.out_dir;
-                ev["to"] = requester;
-                events.push_back(ev);
-            };
             scan::ScanResult res = scan::run_scan(sr, env, on_progress, &cancel);
             json fin = {{"event", "finished"},
-                        {"final", true},
-                        {"id", id},
                         {"ok", res.ok},
                         {"cancelled", res.cancelled},
                         {"out", res.out_dir},
@@ -265,10 +252,58 @@ struct Server::Impl {
             else
                 log(res.cancelled ? kWarning : kErr,
                     "scan " + std::to_string(id) + " " + res.error);
+            std::lock_guard<std::mutex> lk(mutex);
+            last_result = fin;
+            last_result["id"] = id;
+            return fin;
+        });
+    }
+
+    using ProgressFn = std::function<void(const scan::ScanProgress &)>;
+
+    // Runs `work` in the worker thread as job `kind`: "accepted" to the requester now, then its
+    // progress lines and the final line `work` returns (an exception becomes ok false + error).
+    void start_job(Conn &c, const std::string &kind, const std::string &out,
+                   std::function<json(int id, const ProgressFn &)> work) {
+        if (worker.joinable())
+            worker.join();
+        const int id = ++scan_id;
+        busy = true;
+        cancel = false;
+        job = kind;
+        {
+            std::lock_guard<std::mutex> lk(mutex);
+            progress = {{"id", id}, {"job", kind}, {"stage", "prepare"}, {"out", out}};
+        }
+        send(c, {{"ok", true}, {"event", "accepted"}, {"id", id}, {"job", kind}, {"out", out}});
+        log(kInfo, kind + " " + std::to_string(id) + " -> " + out);
+        int requester = c.fd;
+        worker = std::thread([this, id, kind, out, requester, work] {
+            auto on_progress = [&](const scan::ScanProgress &p) {
+                json ev = {{"event", "progress"}, {"id", id},         {"stage", p.stage},
+                           {"done", p.done},      {"total", p.total}, {"detail", p.detail}};
+                if (kind != "scan")
+                    ev["job"] = kind;
+                std::lock_guard<std::mutex> lk(mutex);
+                progress = ev;
+                progress["out"] = out;
+                progress["job"] = kind;
+                ev["to"] = requester;
+                events.push_back(ev);
+            };
+            json fin;
+            try {
+                fin = work(id, on_progress);
+            } catch (const std::exception &e) {
+                fin = {{"ok", false}, {"error", one_line(e.what())}};
+                log(kErr, kind + " " + std::to_string(id) + ": " + fin["error"].get<std::string>());
+            }
+            if (!fin.contains("event"))
+                fin["event"] = "finished";
+            fin["final"] = true;
+            fin["id"] = id;
             {
                 std::lock_guard<std::mutex> lk(mutex);
-                last_result = fin;
-                last_result.erase("final");
                 fin["to"] = requester;
                 events.push_back(fin);
             }
@@ -277,6 +312,224 @@ struct Server::Impl {
             ssize_t w = ::write(wake_fd, &one, sizeof one);
             (void)w;
         });
+    }
+
+    void refuse(Conn &c, const std::string &error) {
+        send(c, {{"ok", false}, {"final", true}, {"error", one_line(error)}});
+    }
+
+    std::string busy_error() const {
+        return "busy: " + job + " " + std::to_string(scan_id) + " is running";
+    }
+
+    // The folder of a calib request: relative names are under output_dir.
+    std::string views_dir(const json &req) {
+        if (!req.contains("views") || !req["views"].is_string() ||
+            req["views"].get<std::string>().empty())
+            throw Error("needs \"views\": the folder of the calibration poses");
+        fs::path d(req["views"].get<std::string>());
+        if (d.is_relative())
+            d = fs::path(cfg.output_dir) / d;
+        return d.lexically_normal().string();
+    }
+
+    static void check_fields(const json &req, const std::set<std::string> &known,
+                             const std::string &cmd) {
+        for (auto it = req.begin(); it != req.end(); ++it)
+            if (!known.count(it.key())) {
+                std::string list;
+                for (const auto &k : known)
+                    if (k != "cmd")
+                        list += (list.empty() ? "" : ", ") + k;
+                throw Error("unknown field '" + it.key() + "' (" + cmd + " takes " + list + ")");
+            }
+    }
+
+    // `calib-pose`: one board pose of a guided calibration (daemon README).
+    void start_calib_pose(Conn &c, const json &req) {
+        if (busy)
+            return refuse(c, busy_error());
+        std::string dir;
+        calib::GuidedSession session;
+        std::shared_ptr<render::Scene> scene;
+        scan::ScanRequest sr;
+        calib::PoseCheckParams pp;
+        try {
+            check_fields(req,
+                         {"cmd", "views", "board", "sim_scene", "min_poses", "exposure_us",
+                          "period_us", "dead_time_us", "max_retries", "frame_timeout_ms",
+                          "require_strobe"},
+                         "calib-pose");
+            dir = views_dir(req);
+            if (req.contains("board") && !req["board"].is_string())
+                throw Error("'board' must be a string such as checker:9x6:7");
+            const std::string board = req.value("board", std::string());
+            if (!board.empty())
+                calib::parse_board(board); // a bad spec before anything is touched
+            if (req.contains("min_poses")) {
+                if (!req["min_poses"].is_number_integer() || req["min_poses"].get<int>() < 3 ||
+                    req["min_poses"].get<int>() > 1000)
+                    throw Error("'min_poses' must be an integer in 3..1000");
+                pp.calib.min_views = req["min_poses"].get<int>();
+            }
+            json r = json::object();
+            for (const char *k : {"exposure_us", "period_us", "dead_time_us", "max_retries",
+                                  "frame_timeout_ms", "require_strobe"})
+                if (req.contains(k))
+                    r[k] = req[k];
+            if (!r.contains("exposure_us"))
+                r["exposure_us"] = cfg.exposure_us;
+            if (!r.contains("max_retries"))
+                r["max_retries"] = cfg.max_retries;
+            sr = scan::request_from_json(r);
+            if (req.contains("sim_scene"))
+                scene = std::make_shared<render::Scene>(sim_scene(req["sim_scene"]));
+            if (!ensure_scanner())
+                throw Error("scanner unavailable: " + scanner_error);
+            if (scene && !scanner->sim_camera())
+                throw Error("sim_scene: the camera is " + cfg.scanner.camera +
+                            ", not the sim camera (sim only)");
+            const auto &pj = scanner->calibration().projector;
+            session = calib::open_guided(dir, board, pj.width, pj.height);
+        } catch (const std::exception &e) {
+            return refuse(c, "calib-pose: " + std::string(e.what()));
+        }
+        start_job(
+            c, "calib-pose", dir, [this, session, scene, sr, pp](int id, const ProgressFn &say) {
+                calib::GuidedSession s = session;
+                if (scene) {
+                    say({"prepare", 0, 0, "sim scene"});
+                    scanner->set_sim_scene(*scene);
+                }
+                say({"prepare", 0, 0, "patterns"});
+                const std::vector<cv::Mat> images = patterns::render_patterns(s.set);
+                scan::ScanEnv env = scanner->env();
+                scan::CaptureResult cap = scan::capture_patterns(images, sr, env, say, &cancel);
+                json fin = {{"event", "pose"}, {"views", s.dir}};
+                if (!cap.ok) {
+                    fin["ok"] = false;
+                    fin["cancelled"] = cap.cancelled;
+                    fin["error"] = "calib-pose: " + one_line(cap.error);
+                    fin["capture"] = cap.capture;
+                    log(cap.cancelled ? kWarning : kErr,
+                        "calib-pose " + std::to_string(id) + ": " + cap.error);
+                    return fin;
+                }
+                say({"check", 0, 0, "board"});
+                const calib::GuidedPoseResult g = calib::add_guided_pose(s, cap.frames, pp);
+                fin["ok"] = g.check.found;
+                fin["found"] = g.check.found;
+                fin["adds_information"] = g.check.found && g.check.adds_information;
+                fin["kept"] = g.kept;
+                fin["pose"] = g.kept ? json(g.name) : json(nullptr);
+                fin["message"] = one_line(g.check.message);
+                fin["corners"] = g.check.corners;
+                fin["projector_corners"] = g.check.projector_corners;
+                fin["poses"] = g.poses;
+                fin["enough"] = g.enough;
+                fin["enough_message"] = g.enough_message;
+                if (!g.check.found)
+                    fin["error"] = "calib-pose: board not found: " + one_line(g.check.message) +
+                                   " (pose not kept)";
+                log(kInfo, "calib-pose " + std::to_string(id) + ": " +
+                               (g.kept ? g.name + " kept: " : std::string("not kept: ")) +
+                               g.check.message + " (" + std::to_string(g.poses) + " poses)");
+                return fin;
+            });
+    }
+
+    // `calib-finish`: calibrates from the kept poses of a guided calibration.
+    void start_calib_finish(Conn &c, const json &req) {
+        if (busy)
+            return refuse(c, busy_error());
+        calib::GuidedSession session;
+        calib::CalibParams p;
+        std::string out;
+        try {
+            check_fields(
+                req,
+                {"cmd", "views", "board", "out", "min_views", "window", "k3", "fix_intrinsics"},
+                "calib-finish");
+            const std::string dir = views_dir(req);
+            if (req.contains("board") && !req["board"].is_string())
+                throw Error("'board' must be a string such as checker:9x6:7");
+            session = calib::load_guided(dir, req.value("board", std::string()));
+            auto integer = [&](const char *k, int &v, int lo, int hi) {
+                if (!req.contains(k))
+                    return;
+                if (!req[k].is_number_integer() || req[k].get<int>() < lo || req[k].get<int>() > hi)
+                    throw Error(std::string("'") + k + "' must be an integer in " +
+                                std::to_string(lo) + ".." + std::to_string(hi));
+                v = req[k].get<int>();
+            };
+            auto flag = [&](const char *k, bool &v) {
+                if (!req.contains(k))
+                    return;
+                if (!req[k].is_boolean())
+                    throw Error(std::string("'") + k + "' must be true or false");
+                v = req[k].get<bool>();
+            };
+            integer("min_views", p.min_views, 3, 1000);
+            integer("window", p.window, 3, 100);
+            flag("k3", p.estimate_k3);
+            bool fix = false;
+            flag("fix_intrinsics", fix);
+            p.refine_intrinsics = !fix;
+            out = (fs::path(dir) / "calib.yml").string();
+            if (req.contains("out")) {
+                if (!req["out"].is_string() || req["out"].get<std::string>().empty())
+                    throw Error("'out' must be a file name");
+                fs::path o(req["out"].get<std::string>());
+                out = (o.is_relative() ? fs::path(dir) / o : o).lexically_normal().string();
+            }
+            std::error_code ec;
+            if (!fs::is_directory(fs::path(out).parent_path(), ec))
+                throw Error(fs::path(out).parent_path().string() + ": no such folder for 'out'");
+        } catch (const std::exception &e) {
+            return refuse(c, "calib-finish: " + std::string(e.what()));
+        }
+        start_job(c, "calib-finish", out, [this, session, p, out](int id, const ProgressFn &say) {
+            say({"calibrate", 0, static_cast<int>(session.poses.size()), ""});
+            calib::CalibResult r;
+            try {
+                r = calib::finish_guided(session, out, p);
+            } catch (const std::exception &e) {
+                throw Error("calib-finish: " + std::string(e.what()));
+            }
+            int used = 0;
+            json rejected = json::array();
+            for (const auto &v : r.views) {
+                used += v.used;
+                if (!v.used)
+                    rejected.push_back({{"view", v.name}, {"reason", one_line(v.reason)}});
+            }
+            json fin = {{"event", "calibrated"},
+                        {"ok", true},
+                        {"out", out},
+                        {"report", (fs::path(out).parent_path() / "calib_report.json").string()},
+                        {"camera_rms_px", r.camera_rms},
+                        {"projector_rms_px", r.projector_rms},
+                        {"stereo_rms_px", r.stereo_rms},
+                        {"baseline_mm", cv::norm(r.calib.T)},
+                        {"normal_spread_deg", r.normal_spread_deg},
+                        {"views_used", used},
+                        {"views", r.views.size()},
+                        {"rejected", rejected}};
+            log(kInfo,
+                cv::format("calib-finish %d: %d of %zu views, camera rms %.3f px, "
+                           "projector rms %.3f px -> %s",
+                           id, used, r.views.size(), r.camera_rms, r.projector_rms, out.c_str()));
+            return fin;
+        });
+    }
+
+    // A request's sim_scene: a scene object (render/README.md) or the path of a scene file.
+    static render::Scene sim_scene(const json &j) {
+        if (j.is_string())
+            return render::load_scene(j.get<std::string>());
+        if (j.is_object())
+            return render::parse_scene(j.dump(), "sim_scene");
+        throw Error("sim_scene must be a scene object or the path of a scene file");
     }
 
     void handle_line(Conn &c, const std::string &line) {
@@ -310,6 +563,10 @@ struct Server::Impl {
             send(c, d);
         } else if (cmd == "scan") {
             start_scan(c, req);
+        } else if (cmd == "calib-pose") {
+            start_calib_pose(c, req);
+        } else if (cmd == "calib-finish") {
+            start_calib_finish(c, req);
         } else if (cmd == "cancel") {
             if (busy) {
                 cancel = true;
@@ -320,7 +577,7 @@ struct Server::Impl {
         } else if (cmd == "reset-controller") {
             // Hardware reset through NRST (a controller that stopped answering).
             if (busy) {
-                send(c, {{"ok", false}, {"final", true}, {"error", "busy: a scan is running"}});
+                send(c, {{"ok", false}, {"final", true}, {"error", busy_error()}});
             } else if (!lines) {
                 send(c, {{"ok", false},
                          {"final", true},
@@ -348,8 +605,8 @@ struct Server::Impl {
             send(c, {{"ok", false},
                      {"final", true},
                      {"error", "unknown command '" + cmd +
-                                   "' (ping, status, devices, scan, cancel, watch, result, "
-                                   "reset-controller)"}});
+                                   "' (ping, status, devices, scan, calib-pose, calib-finish, "
+                                   "cancel, watch, result, reset-controller)"}});
         }
     }
 

@@ -245,6 +245,14 @@ void SimBench::load_patterns(std::vector<cv::Mat> patterns) {
     patterns_ = std::move(patterns);
 }
 
+void SimBench::set_scene(const render::Scene &scene) {
+    render::validate_scene(scene, "sim scene");
+    auto r = std::make_unique<render::Renderer>(scene, opt_.calib, opt_.render);
+    std::lock_guard<std::mutex> lk(mutex_);
+    renderer_ = std::move(r);
+    opt_.scene = scene;
+}
+
 camera::Camera &SimBench::camera() {
     return *camera_;
 }
@@ -346,7 +354,15 @@ void SimBench::bench_reader() {
 TriggeredSimCamera::TriggeredSimCamera(const render::Scene &scene,
                                        const geometry::Calibration &calib,
                                        const render::RenderOptions &opt)
-    : renderer_(scene, calib, opt) {}
+    : renderer_(std::make_unique<render::Renderer>(scene, calib, opt)) {}
+
+void TriggeredSimCamera::set_scene(const render::Scene &scene) {
+    render::validate_scene(scene, "sim scene");
+    auto r =
+        std::make_unique<render::Renderer>(scene, renderer_->calibration(), renderer_->options());
+    std::lock_guard<std::mutex> lk(mutex_);
+    renderer_ = std::move(r);
+}
 
 void TriggeredSimCamera::load_patterns(std::vector<cv::Mat> patterns) {
     std::lock_guard<std::mutex> lk(mutex_);
@@ -354,7 +370,7 @@ void TriggeredSimCamera::load_patterns(std::vector<cv::Mat> patterns) {
 }
 
 cv::Size TriggeredSimCamera::size() const {
-    return {renderer_.calibration().camera.width, renderer_.calibration().camera.height};
+    return {renderer_->calibration().camera.width, renderer_->calibration().camera.height};
 }
 
 void TriggeredSimCamera::start() {
@@ -376,9 +392,9 @@ void TriggeredSimCamera::trigger(const proto_event_t &record, std::uint32_t time
     camera::Frame f;
     const int n = static_cast<int>(sequence_);
     if (record.pattern < patterns_.size())
-        f.image = renderer_.render(patterns_[record.pattern], n);
+        f.image = renderer_->render(patterns_[record.pattern], n);
     else
-        f.image = renderer_.render_uniform(0.0, n);
+        f.image = renderer_->render_uniform(0.0, n);
     f.bits = f.image.depth() == CV_16U ? 16 : 8;
     f.sequence = sequence_++;
     ClockMap clock;

@@ -77,6 +77,7 @@ class TriggeredSimCamera : public camera::Camera {
     TriggeredSimCamera(const render::Scene &scene, const geometry::Calibration &calib,
                        const render::RenderOptions &opt);
     void load_patterns(std::vector<cv::Mat> patterns);
+    void set_scene(const render::Scene &scene); // sim only: see SimBench::set_scene
     void trigger(const proto_event_t &record, std::uint32_t timer_hz);
     std::string name() const override { return "sim-triggered"; }
     cv::Size size() const override;
@@ -86,7 +87,7 @@ class TriggeredSimCamera : public camera::Camera {
     camera::CameraStats stats() const override;
 
   private:
-    render::Renderer renderer_;
+    std::unique_ptr<render::Renderer> renderer_;
     mutable std::mutex mutex_;
     std::condition_variable cv_;
     std::vector<cv::Mat> patterns_;
@@ -110,6 +111,9 @@ class SimBench {
     int controller_starts() const { return starts_; }
     const geometry::Calibration &calibration() const { return opt_.calib; }
     const render::Renderer &renderer() const { return *renderer_; }
+    // Sim only: the camera sees `scene` from the next frame on (the board of a guided
+    // calibration moved to its next pose). Throws fringe::Error for an invalid scene.
+    void set_scene(const render::Scene &scene);
 
   private:
     friend class SimCamera;

@@ -11,6 +11,8 @@ namespace fringe::scan {
 Scanner::Scanner(const ScannerConfig &cfg) : cfg_(cfg) {
     if (cfg_.controller == "sim") {
         BenchOptions b = default_bench(cfg_.sim_width, cfg_.sim_height);
+        if (!cfg_.sim_scene.empty())
+            b.scene = render::load_scene(cfg_.sim_scene);
         b.sim_binary = cfg_.sim_binary;
         b.faults = cfg_.faults;
         if (!cfg_.calibration.empty())
@@ -29,6 +31,8 @@ Scanner::Scanner(const ScannerConfig &cfg) : cfg_(cfg) {
     if (cfg_.camera == "sim" && !bench_) {
         // A controller the host cannot watch (QEMU): the camera follows its trigger records.
         BenchOptions b = default_bench(cfg_.sim_width, cfg_.sim_height);
+        if (!cfg_.sim_scene.empty())
+            b.scene = render::load_scene(cfg_.sim_scene);
         triggered_ = std::make_unique<TriggeredSimCamera>(b.scene, calib_, b.render);
         camera_ = triggered_.get();
     } else if (cfg_.camera == "sim") {
@@ -44,6 +48,16 @@ Scanner::~Scanner() {
     own_camera_.reset();
     triggered_.reset();
     bench_.reset();
+}
+
+void Scanner::set_sim_scene(const render::Scene &scene) {
+    if (triggered_)
+        triggered_->set_scene(scene);
+    else if (bench_ && cfg_.camera == "sim")
+        bench_->set_scene(scene);
+    else
+        throw Error("sim_scene: the camera is " + cfg_.camera +
+                    ", not the sim camera (camera = sim)");
 }
 
 std::string Scanner::controller_uri() const {

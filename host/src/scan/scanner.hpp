@@ -18,6 +18,7 @@ struct ScannerConfig {
     std::string calibration; // calibration file; empty with the sim bench: its own rig
     std::string sim_binary = "build/bin/fringe-trigger-sim";
     int sim_width = 160, sim_height = 120;
+    std::string sim_scene; // scene JSON of the sim camera (render/README.md); empty: the standard
     BenchFaults faults;
     int link_timeout_ms = 500;
 };
@@ -36,6 +37,10 @@ class Scanner {
     camera::Camera &camera() { return *camera_; }
     const geometry::Calibration &calibration() const { return calib_; }
     const ScannerConfig &config() const { return cfg_; }
+    // Sim only: the sim camera sees `scene` from the next frame on. Throws fringe::Error when the
+    // camera is not the sim camera.
+    void set_sim_scene(const render::Scene &scene);
+    bool sim_camera() const { return cfg_.camera == "sim"; }
     std::string controller_uri() const;
     // Asks the controller for its state (connecting if needed): JSON for `fringe status`.
     nlohmann::json status();
