@@ -82,6 +82,8 @@ const char *kCalibrateHelp =
     "                        [--window PX] [--k3] [--fix-intrinsics] [--min-views N]\n"
     "       fringe calibrate --response --patterns PAT --frames DIR --out response.txt\n"
     "                        [--calib calib.yml]\n"
+    "       fringe calibrate --guided --board SPEC --views DIR [--out calib.yml] ...\n"
+    "                        (capture through fringed: fringe calibrate --guided --help)\n"
     "  SPEC: checker:COLSxROWS:SQUARE_MM or charuco:COLSxROWS:SQUARE_MM:MARKER_MM[:DICT]\n"
     "        (COLS x ROWS inner corners; DICT e.g. DICT_4X4_250)\n"
     "  DIR holds one folder per board pose with frame_NNNN.png captured under PAT (made by\n"
