@@ -17,7 +17,8 @@ double ms_since(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
 }
 
-void bench(const char *label, cv::Size camera, double f, bool translucent, int frames) {
+void bench(const char *label, cv::Size camera, double f, bool translucent, int frames,
+           double mfp = 0.5, double direct = 0.4) {
     RigSpec s;
     s.camera = camera;
     s.camera_f = f;
@@ -25,8 +26,8 @@ void bench(const char *label, cv::Size camera, double f, bool translucent, int f
     if (translucent) {
         Material &m = scene.objects[1].material;
         m.kind = MaterialKind::Translucent;
-        m.mean_free_path_mm = 0.5;
-        m.direct_fraction = 0.4;
+        m.mean_free_path_mm = mfp;
+        m.direct_fraction = direct;
     }
     const auto calib = make_rig(s);
     auto t0 = std::chrono::steady_clock::now();
@@ -55,5 +56,6 @@ int main() {
     bench("sphere-on-plane", {640, 480}, 1800, false, 40);
     bench("sphere-on-plane", {1920, 1200}, 5400, false, 10);
     bench("sphere-on-plane translucent", {640, 480}, 1800, true, 20);
+    bench("translucent mfp 1.2 direct 0.3", {640, 480}, 1800, true, 20, 1.2, 0.3);
     return 0;
 }

@@ -5,6 +5,7 @@
 #include "render/scene.hpp"
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <cmath>
 #include <cstdio>
@@ -154,6 +155,47 @@ void test_phase_bias_grows_with_path(void **) {
     assert_true(bias[1] < period / 4);
 }
 
+// Wide tail levels are blurred and sampled on a coarse grid: against the full-resolution blur,
+// sampled at random points, the error stays within 2 % of the pattern amplitude for every fringe
+// period (the worst is where the blur leaves about a third of the amplitude).
+void test_coarse_grid_blur(void **) {
+    cv::RNG rng(7);
+    for (double sigma : {5.0, 12.8, 28.8})
+        for (double period : {4.0, 8.0, 16.0, 2.2 * sigma, 4.0 * sigma, 10.0 * sigma}) {
+            int step = 1;
+            while (step * 2 <= 16 && step * 2 * 2.5 <= sigma)
+                step *= 2;
+            const int n = 512;
+            cv::Mat img(n, n, CV_32F);
+            const double th = rng.uniform(0.0, CV_PI);
+            for (int y = 0; y < n; ++y)
+                for (int x = 0; x < n; ++x)
+                    img.at<float>(y, x) =
+                        float(0.5 + 0.5 * std::cos(2 * CV_PI *
+                                                   (x * std::cos(th) + y * std::sin(th)) / period));
+            cv::Mat full, coarse = render::blur_on_grid(img, sigma, step);
+            cv::GaussianBlur(img, full, cv::Size(0, 0), sigma, sigma, cv::BORDER_CONSTANT);
+            const cv::Mat exact = render::blur_on_grid(img, sigma, 1);
+            assert_true(cv::norm(exact, full, cv::NORM_INF) < 1e-6);
+            double worst = 0;
+            for (int k = 0; k < 2000; ++k) {
+                const float x = float(rng.uniform(150.0, n - 150.0)),
+                            y = float(rng.uniform(150.0, n - 150.0));
+                const float want = render::sample_on_grid(full, 1, x, y);
+                worst = std::max(
+                    worst, double(std::fabs(render::sample_on_grid(coarse, step, x, y) - want)));
+            }
+            assert_true(worst < 0.02 * 0.5); // amplitude 0.5
+        }
+    bool threw = false;
+    try {
+        render::blur_on_grid(cv::Mat(30, 30, CV_32F, cv::Scalar(0)), 4, 4);
+    } catch (const fringe::Error &) {
+        threw = true;
+    }
+    assert_true(threw);
+}
+
 void test_translucent_bad_input(void **) {
     const geometry::Calibration c = small_rig();
     bool threw = false;
@@ -188,6 +230,7 @@ int main() {
         cmocka_unit_test(test_direct_only_is_lambertian),
         cmocka_unit_test(test_energy_and_modulation),
         cmocka_unit_test(test_phase_bias_grows_with_path),
+        cmocka_unit_test(test_coarse_grid_blur),
         cmocka_unit_test(test_translucent_bad_input),
     };
     return cmocka_run_group_tests_name("render-translucent", tests, nullptr, nullptr);

@@ -410,9 +410,25 @@ void Renderer::precompute() {
     for (const Tap &t : taps_)
         level_used_[static_cast<size_t>(t.level)] = true;
     pad_ = 1 + static_cast<int>(std::ceil(3 * blur_sigmas_.back()));
+    // A wide blur level is smooth: it is computed and sampled on a coarser grid, step f (a power
+    // of two) with f <= sigma / kStepPerSigma. Bilinear sampling of a Gaussian-blurred image at
+    // that step errs by at most about 1.5 % of the pattern's amplitude at the worst-case
+    // frequency (exp(-2 pi^2 u^2) (pi u f / sigma)^2 / 2 with u = sigma / period, largest at
+    // u^2 = 1 / (2 pi^2)); the wide levels cost a few percent of full-resolution blurs.
+    constexpr double kStepPerSigma = 2.5;
+    constexpr int kMaxStep = 16;
+    level_step_.assign(blur_sigmas_.size(), 1);
+    for (size_t l = 1; l < blur_sigmas_.size(); ++l)
+        while (level_step_[l] * 2 <= kMaxStep &&
+               level_step_[l] * 2 * kStepPerSigma <= blur_sigmas_[l])
+            level_step_[l] *= 2;
+    const int step = *std::max_element(level_step_.begin(), level_step_.end());
+    const auto round_up = [step](int v) { return (v + step - 1) / step * step; };
+    padded_w_ = round_up(calib_.projector.width + 2 * pad_);
+    padded_h_ = round_up(calib_.projector.height + 2 * pad_);
 }
 
-cv::Mat Renderer::emitted(const cv::Mat &pattern, int level) const {
+std::vector<cv::Mat> Renderer::emitted_levels(const cv::Mat &pattern) const {
     const geometry::Intrinsics &P = calib_.projector;
     if (pattern.empty() || pattern.channels() != 1 ||
         (pattern.depth() != CV_8U && pattern.depth() != CV_16U && pattern.depth() != CV_32F))
@@ -454,27 +470,71 @@ cv::Mat Renderer::emitted(const cv::Mat &pattern, int level) const {
         }
     }
     cv::Mat padded;
-    cv::copyMakeBorder(lin, padded, pad_, pad_, pad_, pad_, cv::BORDER_CONSTANT, cv::Scalar(0));
-    const double sigma = blur_sigmas_[static_cast<size_t>(level)];
-    if (sigma > 0)
-        cv::GaussianBlur(padded, padded, cv::Size(0, 0), sigma, sigma, cv::BORDER_CONSTANT);
-    return padded;
+    cv::copyMakeBorder(lin, padded, pad_, padded_h_ - P.height - pad_, pad_,
+                       padded_w_ - P.width - pad_, cv::BORDER_CONSTANT, cv::Scalar(0));
+    std::vector<cv::Mat> levels(blur_sigmas_.size());
+    for (size_t l = 0; l < levels.size(); ++l)
+        if (l == 0 || level_used_[l])
+            levels[l] = blur_on_grid(padded, blur_sigmas_[l], level_step_[l]);
+    return levels;
+}
+
+cv::Mat blur_on_grid(const cv::Mat &image, double sigma, int step) {
+    if (image.type() != CV_32F || step < 1 || (step & (step - 1)) != 0 || image.cols % step ||
+        image.rows % step)
+        throw Error("render: blur_on_grid needs a float image whose sizes the power-of-two step "
+                    "divides");
+    cv::Mat reduced = image;
+    for (int f = 1; f < step; f *= 2) { // 2 x 2 box averages: exact for power-of-two steps
+        cv::Mat half;
+        cv::resize(reduced, half, cv::Size(reduced.cols / 2, reduced.rows / 2), 0, 0,
+                   cv::INTER_AREA);
+        reduced = half;
+    }
+    // The box average of step x step pixels has variance (step^2 - 1) / 12 per axis: the
+    // Gaussian on the coarse grid adds the rest of sigma^2.
+    const double rest2 = sigma * sigma - (double(step) * step - 1) / 12.0;
+    const double s = rest2 > 0 ? std::sqrt(rest2) / step : 0.0;
+    cv::Mat out;
+    if (s > 0)
+        cv::GaussianBlur(reduced, out, cv::Size(0, 0), s, s, cv::BORDER_CONSTANT);
+    else
+        out = reduced.clone();
+    return out;
+}
+
+float sample_on_grid(const cv::Mat &grid, int step, float x, float y) {
+    const float f = float(step);
+    const float fx = (x - (f - 1.f) / 2.f) / f, fy = (y - (f - 1.f) / 2.f) / f;
+    const int x0 = int(std::floor(fx)), y0 = int(std::floor(fy));
+    if (x0 < 0 || y0 < 0 || x0 + 1 >= grid.cols || y0 + 1 >= grid.rows)
+        throw Error("render: sample_on_grid outside the grid");
+    const float ax = fx - float(x0), ay = fy - float(y0);
+    const float *p = grid.ptr<float>(y0) + x0;
+    const size_t stride = grid.step1();
+    const float top = p[0] + ax * (p[1] - p[0]);
+    const float bot = p[stride] + ax * (p[stride + 1] - p[stride]);
+    return top + ay * (bot - top);
 }
 
 cv::Mat Renderer::render_linear(const cv::Mat &pattern) const {
     const int W = calib_.camera.width, H = calib_.camera.height;
     // Level 0 also validates the pattern.
-    std::vector<cv::Mat> levels(blur_sigmas_.size());
-    levels[0] = emitted(pattern, 0);
-    for (size_t l = 1; l < levels.size(); ++l)
-        if (level_used_[l])
-            levels[l] = emitted(pattern, int(l));
+    const std::vector<cv::Mat> levels = emitted_levels(pattern); // also validates the pattern
+    // Per level: image, row stride, and the map from projector pixels to its grid (pixel j of a
+    // step-f grid averages padded pixels [j f, (j + 1) f): its centre is j f + (f - 1) / 2).
     std::vector<const float *> base(levels.size(), nullptr);
-    for (size_t l = 0; l < levels.size(); ++l)
-        if (!levels[l].empty())
-            base[l] = levels[l].ptr<float>(0);
-    const size_t stride = static_cast<size_t>(levels[0].step1());
-    const float off = float(pad_);
+    std::vector<size_t> strides(levels.size(), 0);
+    std::vector<float> scale(levels.size(), 1.f), shift(levels.size(), 0.f);
+    for (size_t l = 0; l < levels.size(); ++l) {
+        if (levels[l].empty())
+            continue;
+        base[l] = levels[l].ptr<float>(0);
+        strides[l] = static_cast<size_t>(levels[l].step1());
+        const float f = float(level_step_[l]);
+        scale[l] = 1.f / f;
+        shift[l] = (float(pad_) - (f - 1.f) / 2.f) / f;
+    }
     cv::Mat out(H, W, CV_32F);
     cv::parallel_for_(cv::Range(0, H), [&](const cv::Range &r) {
         for (int y = r.start; y < r.end; ++y) {
@@ -485,11 +545,12 @@ cv::Mat Renderer::render_linear(const cv::Mat &pattern) const {
                 float acc = amb[x];
                 for (std::uint32_t k = offsets_[pix]; k < offsets_[pix + 1]; ++k) {
                     const Tap &t = taps_[k];
-                    const float fx = t.px + off, fy = t.py + off;
-                    const int x0 = int(fx), y0 = int(fy); // fx, fy >= pad - 0.5 > 0
+                    const size_t l = static_cast<size_t>(t.level);
+                    const float fx = t.px * scale[l] + shift[l], fy = t.py * scale[l] + shift[l];
+                    const int x0 = int(fx), y0 = int(fy); // > 0: the border is wider than a step
                     const float ax = fx - float(x0), ay = fy - float(y0);
-                    const float *p =
-                        base[static_cast<size_t>(t.level)] + static_cast<size_t>(y0) * stride + x0;
+                    const size_t stride = strides[l];
+                    const float *p = base[l] + static_cast<size_t>(y0) * stride + x0;
                     const float top = p[0] + ax * (p[1] - p[0]);
                     const float bot = p[stride] + ax * (p[stride + 1] - p[stride]);
                     acc += t.weight * (top + ay * (bot - top));

@@ -50,6 +50,15 @@ struct RenderOptions {
 // Throws fringe::Error naming the option when a value is out of range.
 void validate_options(const RenderOptions &opt);
 
+// A Gaussian blur of `image` (CV_32F, zero outside) by `sigma` px, held on a grid of step `step`
+// (a power of two dividing both sizes): pixel j averages source pixels [j step, (j + 1) step), so
+// it sits at source coordinate j step + (step - 1) / 2. `step` 1 is the plain full-resolution
+// blur. Wide levels of the subsurface tail use it (step <= sigma / 2.5).
+cv::Mat blur_on_grid(const cv::Mat &image, double sigma, int step);
+// Bilinear sample of a blur_on_grid() result at source coordinate (x, y); the point must lie at
+// least one grid step inside the image.
+float sample_on_grid(const cv::Mat &grid, int step, float x, float y);
+
 // Per camera pixel ground truth, at the pixel centre (one ray through the pixel centre).
 struct GroundTruth {
     cv::Mat depth;     // CV_32F: z of the hit in the camera frame (mm); NaN where nothing is hit
@@ -100,7 +109,9 @@ class Renderer {
 
   private:
     void precompute();
-    cv::Mat emitted(const cv::Mat &pattern, int level) const;
+    // The emitted pattern (gamma applied, zero border of pad_) blurred to every used level; a
+    // wide level is held at 1 / level_step_[l] of the resolution (see precompute()).
+    std::vector<cv::Mat> emitted_levels(const cv::Mat &pattern) const;
 
     Scene scene_;
     geometry::Calibration calib_;
@@ -112,7 +123,9 @@ class Renderer {
     std::vector<std::uint32_t> offsets_;
     cv::Mat ambient_; // CV_32F: ambient term per camera pixel (DN)
     std::vector<bool> level_used_;
+    std::vector<int> level_step_; // sampling step of each level's image (1, 2, 4, ... px)
     int pad_ = 1; // zero border of the emitted-pattern images (covers the widest blur)
+    int padded_w_ = 0, padded_h_ = 0; // emitted image size with the border (multiples of the steps)
 };
 
 // ---- Rigs and the standard scene of the accuracy tests
