@@ -16,6 +16,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <future>
 #include <fstream>
 #include <sstream>
 
@@ -227,13 +228,24 @@ int run_render(int argc, char **argv) {
         throw Error(out_dir + ": cannot create output directory");
 
     fringe::render::Renderer renderer(scene, calib, opt);
+    // Frame i is encoded and written while frame i + 1 renders.
+    std::future<bool> writing;
+    std::string writing_path;
+    const auto finish_write = [&] {
+        if (writing.valid() && !writing.get())
+            throw Error(writing_path + ": cannot write frame");
+    };
     for (size_t i = 0; i < patterns.size(); ++i) {
         char name[32];
         std::snprintf(name, sizeof name, "frame_%04zu.png", i);
-        const std::string path = out_dir + "/" + name;
-        if (!cv::imwrite(path, renderer.render(patterns[i], int(i))))
-            throw Error(path + ": cannot write frame");
+        cv::Mat frame = renderer.render(patterns[i], int(i));
+        patterns[i].release();
+        finish_write();
+        writing_path = out_dir + "/" + name;
+        writing = std::async(std::launch::async,
+                             [path = writing_path, frame] { return cv::imwrite(path, frame); });
     }
+    finish_write();
     const fringe::render::GroundTruth &t = renderer.truth();
     write_float_tiff(out_dir + "/truth_depth.tiff", t.depth);
     std::vector<cv::Mat> pxy;

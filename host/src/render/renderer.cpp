@@ -15,6 +15,13 @@ namespace fringe::render {
 
 namespace {
 
+// Sigma, in steps of the coarse grid, of the Gaussian that completes a blur of `sigma` px after
+// step x step box averaging (variance (step^2 - 1) / 12 per axis).
+double grid_sigma(double sigma, int step) {
+    const double rest2 = sigma * sigma - (double(step) * step - 1) / 12.0;
+    return rest2 > 0 ? std::sqrt(rest2) / step : 0.0;
+}
+
 constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
 
 // What one ray sees: the surface, its projector coordinate and how it is lit.
@@ -428,7 +435,11 @@ void Renderer::precompute() {
     padded_h_ = round_up(calib_.projector.height + 2 * pad_);
 }
 
-std::vector<cv::Mat> Renderer::emitted_levels(const cv::Mat &pattern) const {
+const std::vector<cv::Mat> &Renderer::emitted_levels(const cv::Mat &pattern) const {
+    // Per-thread buffers, reused frame after frame (fresh multi-megabyte images per frame cost
+    // more in page faults than the blurs).
+    thread_local cv::Mat lin, padded;
+    thread_local std::vector<cv::Mat> reduced, levels;
     const geometry::Intrinsics &P = calib_.projector;
     if (pattern.empty() || pattern.channels() != 1 ||
         (pattern.depth() != CV_8U && pattern.depth() != CV_16U && pattern.depth() != CV_32F))
@@ -438,7 +449,7 @@ std::vector<cv::Mat> Renderer::emitted_levels(const cv::Mat &pattern) const {
                     std::to_string(pattern.rows) + ", the projector is " + std::to_string(P.width) +
                     "x" + std::to_string(P.height));
     const double g = opt_.projector_gamma;
-    cv::Mat lin(P.height, P.width, CV_32F);
+    lin.create(P.height, P.width, CV_32F);
     if (pattern.depth() == CV_8U) {
         float lut[256];
         for (int v = 0; v < 256; ++v)
@@ -469,13 +480,37 @@ std::vector<cv::Mat> Renderer::emitted_levels(const cv::Mat &pattern) const {
             }
         }
     }
-    cv::Mat padded;
     cv::copyMakeBorder(lin, padded, pad_, padded_h_ - P.height - pad_, pad_,
                        padded_w_ - P.width - pad_, cv::BORDER_CONSTANT, cv::Scalar(0));
-    std::vector<cv::Mat> levels(blur_sigmas_.size());
-    for (size_t l = 0; l < levels.size(); ++l)
-        if (l == 0 || level_used_[l])
-            levels[l] = blur_on_grid(padded, blur_sigmas_[l], level_step_[l]);
+    // reduced[k]: 2^k x 2^k box averages of the padded image, once per frame.
+    const int max_step = *std::max_element(level_step_.begin(), level_step_.end());
+    reduced.resize(1);
+    reduced[0] = padded;
+    for (size_t k = 1; (1 << k) <= max_step; ++k) {
+        reduced.resize(k + 1);
+        cv::resize(reduced[k - 1], reduced[k],
+                   cv::Size(reduced[k - 1].cols / 2, reduced[k - 1].rows / 2), 0, 0,
+                   cv::INTER_AREA);
+    }
+    levels.resize(blur_sigmas_.size());
+    for (size_t l = 0; l < levels.size(); ++l) {
+        if (l > 0 && !level_used_[l]) {
+            levels[l].release();
+            continue;
+        }
+        const int f = level_step_[l];
+        size_t k = 0;
+        while ((1 << k) < f)
+            ++k;
+        const double s = grid_sigma(blur_sigmas_[l], f);
+        for (const cv::Mat &r : reduced) // a level that shared a source image gets its own
+            if (!levels[l].empty() && levels[l].datastart == r.datastart)
+                levels[l].release();
+        if (s > 0)
+            cv::GaussianBlur(reduced[k], levels[l], cv::Size(0, 0), s, s, cv::BORDER_CONSTANT);
+        else
+            levels[l] = reduced[k]; // shared, read-only
+    }
     return levels;
 }
 
@@ -491,10 +526,7 @@ cv::Mat blur_on_grid(const cv::Mat &image, double sigma, int step) {
                    cv::INTER_AREA);
         reduced = half;
     }
-    // The box average of step x step pixels has variance (step^2 - 1) / 12 per axis: the
-    // Gaussian on the coarse grid adds the rest of sigma^2.
-    const double rest2 = sigma * sigma - (double(step) * step - 1) / 12.0;
-    const double s = rest2 > 0 ? std::sqrt(rest2) / step : 0.0;
+    const double s = grid_sigma(sigma, step);
     cv::Mat out;
     if (s > 0)
         cv::GaussianBlur(reduced, out, cv::Size(0, 0), s, s, cv::BORDER_CONSTANT);
@@ -520,7 +552,7 @@ float sample_on_grid(const cv::Mat &grid, int step, float x, float y) {
 cv::Mat Renderer::render_linear(const cv::Mat &pattern) const {
     const int W = calib_.camera.width, H = calib_.camera.height;
     // Level 0 also validates the pattern.
-    const std::vector<cv::Mat> levels = emitted_levels(pattern); // also validates the pattern
+    const std::vector<cv::Mat> &levels = emitted_levels(pattern); // also validates the pattern
     // Per level: image, row stride, and the map from projector pixels to its grid (pixel j of a
     // step-f grid averages padded pixels [j f, (j + 1) f): its centre is j f + (f - 1) / 2).
     std::vector<const float *> base(levels.size(), nullptr);

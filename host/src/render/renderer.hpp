@@ -111,7 +111,8 @@ class Renderer {
     void precompute();
     // The emitted pattern (gamma applied, zero border of pad_) blurred to every used level; a
     // wide level is held at 1 / level_step_[l] of the resolution (see precompute()).
-    std::vector<cv::Mat> emitted_levels(const cv::Mat &pattern) const;
+    // The images are per-thread buffers, valid until this thread's next call.
+    const std::vector<cv::Mat> &emitted_levels(const cv::Mat &pattern) const;
 
     Scene scene_;
     geometry::Calibration calib_;
