@@ -185,6 +185,41 @@ void noise_does_not_break_correct_orders(void **) {
     assert_true(valid >= W * H * 99 / 100);
 }
 
+// The depth filter: a lone point and an isolated pair of points 10 mm off a plane go; the plane,
+// its edge, and a one-pixel-wide ridge that rises slowly stay; a corner point with two
+// neighbours, one of them close, stays.
+void depth_filter_rejects_lone_points_and_pairs(void **) {
+    cv::Mat pts(20, 20, CV_32FC3), reason(20, 20, CV_8U, cv::Scalar(decode::kValid));
+    for (int y = 0; y < 20; ++y)
+        for (int x = 0; x < 20; ++x)
+            pts.at<cv::Vec3f>(y, x) = cv::Vec3f(float(x), float(y), x < 15 ? 300.f : NAN);
+    for (int y = 0; y < 20; ++y) // a ridge along x = 10, 0.05 mm per row above the plane
+        pts.at<cv::Vec3f>(y, 10)[2] = 300.f + 0.05f * float(y);
+    pts.at<cv::Vec3f>(3, 3)[2] = 310.f;   // lone
+    pts.at<cv::Vec3f>(12, 14)[2] = 319.f; // a pair on the edge
+    pts.at<cv::Vec3f>(13, 14)[2] = 319.2f;
+    decode::DecodeParams p;
+    p.outlier_mm = 1.0;
+    decode::reject_depth_outliers(pts, reason, p);
+    assert_int_equal(reason.at<uchar>(3, 3), decode::kDepthOutlier);
+    assert_int_equal(reason.at<uchar>(12, 14), decode::kDepthOutlier);
+    assert_int_equal(reason.at<uchar>(13, 14), decode::kDepthOutlier);
+    assert_true(std::isnan(pts.at<cv::Vec3f>(12, 14)[2]));
+    int rejected = 0;
+    for (int y = 0; y < 20; ++y)
+        for (int x = 0; x < 15; ++x)
+            rejected += reason.at<uchar>(y, x) == decode::kDepthOutlier;
+    assert_int_equal(rejected, 3);
+    cv::Mat few(3, 3, CV_32FC3, cv::Scalar(NAN, NAN, NAN)), r2(3, 3, CV_8U, cv::Scalar(0));
+    few.at<cv::Vec3f>(0, 0) = cv::Vec3f(0, 0, 300);
+    few.at<cv::Vec3f>(0, 1) = cv::Vec3f(1, 0, 300.5f);
+    few.at<cv::Vec3f>(1, 1) = cv::Vec3f(1, 1, 305);
+    decode::reject_depth_outliers(few, r2, p);
+    assert_int_equal(r2.at<uchar>(0, 0), decode::kValid);
+    assert_int_equal(r2.at<uchar>(0, 1), decode::kValid);
+    assert_int_equal(r2.at<uchar>(1, 1), decode::kDepthOutlier);
+}
+
 } // namespace
 
 int main() {
@@ -193,6 +228,7 @@ int main() {
         cmocka_unit_test(heterodyne_rejects_disagreeing_levels),
         cmocka_unit_test(gray_psp_rejects_disagreeing_codes),
         cmocka_unit_test(noise_does_not_break_correct_orders),
+        cmocka_unit_test(depth_filter_rejects_lone_points_and_pairs),
     };
     return cmocka_run_group_tests_name("unwrap", tests, nullptr, nullptr);
 }

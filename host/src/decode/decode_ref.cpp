@@ -440,7 +440,10 @@ void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const DecodeParams 
                     ++neighbours;
                     close += std::fabs(n[2] - c[2]) <= lim;
                 }
-            if (neighbours > 0 && close == 0) {
+            // Alone, or one of an isolated pair (two mixed pixels side by side at a depth edge
+            // agree with each other and with nothing else): with three or more valid
+            // neighbours, a point needs two within the limit.
+            if (neighbours > 0 && close < (neighbours >= 3 ? 2 : 1)) {
                 points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
                 reason.at<unsigned char>(y, x) = kDepthOutlier;
             }

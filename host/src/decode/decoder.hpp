@@ -51,7 +51,7 @@ struct DecodeParams {
                                         // (decode() sets it from the calibration), else -1
     double edge_modulation_ratio = 0.5; // B below this x the largest B of the 3x3 neighbourhood:
                                         // mixed pixel
-    double outlier_mm = 1.0;            // depth filter: further than this from every 8-neighbour
+    double outlier_mm = 1.0;            // depth filter: see reject_depth_outliers()
                                         // (and neighbours exist) rejects the point
 };
 
@@ -107,7 +107,8 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
                 const DecodeParams &params, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
                 cv::Mat &mean, cv::Mat &reason);
 
-// Rejects points further than params.outlier_mm from all of their valid 8-neighbours; sets
+// Rejects points further than params.outlier_mm from all of their valid 8-neighbours, or (with
+// three or more valid neighbours) from all but one of them, so that isolated pairs go too; sets
 // reason kDepthOutlier and NaN in `points` (CV_32FC3).
 void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const DecodeParams &params);
 
