@@ -17,12 +17,17 @@ static float2 cmul(const float2 a, const float2 b) {
 
 #if POW2
 // In-place radix-2 transform a(x) = sum_k a(k) exp(+j 2 pi k x / n); tw[k] = exp(+j 2 pi k / n).
+static int bit_reverse(int i, const int n) {
+    int r = 0;
+    for (int b = 1; b < n; b <<= 1, i >>= 1)
+        r = (r << 1) | (i & 1);
+    return r;
+}
+
 static void ifft(float2 *a, const int n, __global const float2 *tw) {
-    for (int i = 1, j = 0; i < n; ++i) {
-        int bit = n >> 1;
-        for (; j & bit; bit >>= 1)
-            j ^= bit;
-        j ^= bit;
+    // The permutation depends on n only (a compile-time constant here): no data-dependent loop.
+    for (int i = 1; i < n; ++i) {
+        const int j = bit_reverse(i, n);
         if (i < j) {
             const float2 t = a[i];
             a[i] = a[j];
@@ -138,22 +143,30 @@ __kernel void fsi_transform(__global const COEF_T *coef, const int npix,
     }
     int bx = -1, by = -1, bU = 0, bV = 0;
     float best = -INFINITY;
+#if LOCAL
+    // The unfolded copy of each folded column and row, once per pixel (separable).
+    int Ux[GW], Vy[GH];
+    float dxl[GW], dyl[GH];
+    for (int x = 0; x < GW; ++x) {
+        Ux[x] = x + GW * (int)floor((co.x - (float)x) / (float)GW + 0.5f);
+        dxl[x] = l.x * (gp.x + gp.z * (float)Ux[x] + gp.w);
+    }
+    for (int y = 0; y < GH; ++y) {
+        Vy[y] = y + GH * (int)floor((co.y - (float)y) / (float)GH + 0.5f);
+        dyl[y] = l.y * (gp.y + gp.z * (float)Vy[y] + gp.w);
+    }
+#endif
     for (int y = 0; y < GH; ++y) {
         for (int x = 0; x < GW; ++x) {
-            int U = x, V = y;
-            float qx, qy;
 #if LOCAL
-            U = x + GW * (int)floor((co.x - (float)x) / (float)GW + 0.5f);
-            V = y + GH * (int)floor((co.y - (float)y) / (float)GH + 0.5f);
+            const int U = Ux[x], V = Vy[y];
             if (U < 0 || V < 0 || U >= rcw || V >= rch)
                 continue;
-            qx = gp.x + gp.z * (float)U + gp.w;
-            qy = gp.y + gp.z * (float)V + gp.w;
+            const float d = fabs(dxl[x] + dyl[y] + l.z);
 #else
-            qx = cells[y * GW + x].x;
-            qy = cells[y * GW + x].y;
+            const int U = x, V = y;
+            const float d = fabs(l.x * cells[y * GW + x].x + l.y * cells[y * GW + x].y + l.z);
 #endif
-            const float d = fabs(l.x * qx + l.y * qy + l.z);
             if (!(d <= band))
                 continue;
             const float v = h[y * GW + x];
