@@ -177,6 +177,17 @@ void bad_input_gives_one_clear_line(void **) {
         expect_one_line_error(dec(s), "frame_0005.png: unreadable PNG", "truncated PNG");
     }
     {
+        // Whole, but one byte of the image data flipped: the chunk CRC catches it.
+        const std::string s = copy_set("psp", "flipped");
+        std::string png = slurp(s + "/frame_0003.png");
+        const size_t idat = png.find("IDAT");
+        assert_true(idat != std::string::npos);
+        png[idat + 20] = char(png[idat + 20] ^ 0x10);
+        std::ofstream(s + "/frame_0003.png", std::ios::binary) << png;
+        expect_one_line_error(dec(s), "frame_0003.png: unreadable PNG (chunk CRC mismatch",
+                              "corrupt PNG");
+    }
+    {
         const std::string s = copy_set("psp", "method");
         auto j = nlohmann::json::parse(slurp(s + "/manifest.json"));
         j["method"] = "spiral";

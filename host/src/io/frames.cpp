@@ -34,71 +34,94 @@ void FrameStack::pack() {
 }
 
 namespace {
-std::uint32_t crc32_ieee(const unsigned char *p, size_t n, std::uint32_t crc) {
-    static std::uint32_t table[256];
-    static bool ready = false;
-    if (!ready) {
+// CRC-32 (ISO-HDLC, the PNG chunk CRC), slicing by 8; the tables are built once, thread-safely.
+struct CrcTables {
+    std::uint32_t t[8][256];
+    CrcTables() {
         for (std::uint32_t i = 0; i < 256; ++i) {
             std::uint32_t c = i;
             for (int k = 0; k < 8; ++k)
                 c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-            table[i] = c;
+            t[0][i] = c;
         }
-        ready = true;
+        for (std::uint32_t i = 0; i < 256; ++i)
+            for (int k = 1; k < 8; ++k)
+                t[k][i] = (t[k - 1][i] >> 8) ^ t[0][t[k - 1][i] & 0xFF];
     }
-    for (size_t i = 0; i < n; ++i)
-        crc = table[(crc ^ p[i]) & 0xFF] ^ (crc >> 8);
+};
+
+std::uint32_t crc32_ieee(const unsigned char *p, size_t n, std::uint32_t crc) {
+    static const CrcTables tables;
+    const auto &t = tables.t;
+    for (; n >= 8; p += 8, n -= 8) {
+        const std::uint32_t a = crc ^ (std::uint32_t(p[0]) | std::uint32_t(p[1]) << 8 |
+                                       std::uint32_t(p[2]) << 16 | std::uint32_t(p[3]) << 24);
+        crc = t[7][a & 0xFF] ^ t[6][(a >> 8) & 0xFF] ^ t[5][(a >> 16) & 0xFF] ^ t[4][a >> 24] ^
+              t[3][p[4]] ^ t[2][p[5]] ^ t[1][p[6]] ^ t[0][p[7]];
+    }
+    for (; n > 0; ++p, --n)
+        crc = t[0][(crc ^ *p) & 0xFF] ^ (crc >> 8);
     return crc;
 }
 
-// Walks the chunks after the signature, checking lengths and CRCs up to IEND, so a truncated or
-// damaged file is reported here in one line (libpng would print its own messages).
-void check_png_chunks(std::ifstream &in, const std::string &path) {
-    std::vector<unsigned char> buf;
+std::uint32_t be32(const unsigned char *p) {
+    return (std::uint32_t(p[0]) << 24) | (std::uint32_t(p[1]) << 16) | (std::uint32_t(p[2]) << 8) |
+           p[3];
+}
+
+// Walks the chunks of a PNG held in memory: every chunk whole, its CRC right, IHDR first, IEND
+// present (a truncated or corrupt file is refused before the decoder sees it).
+void check_png_chunks(const std::vector<unsigned char> &f, const std::string &path) {
+    static const unsigned char kSig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+    if (f.size() < 8 || std::memcmp(f.data(), kSig, 8))
+        throw Error(path + ": not a PNG file (bad signature)");
+    size_t at = 8;
     bool seen_ihdr = false;
     for (;;) {
-        unsigned char head[8];
-        in.read(reinterpret_cast<char *>(head), 8);
-        if (in.gcount() != 8)
+        if (f.size() - at < 8)
             throw Error(path + ": unreadable PNG (truncated: no IEND chunk)");
-        const std::uint32_t len = (std::uint32_t(head[0]) << 24) | (std::uint32_t(head[1]) << 16) |
-                                  (std::uint32_t(head[2]) << 8) | head[3];
+        const std::uint32_t len = be32(&f[at]);
         if (len > 0x7fffffffu)
             throw Error(path + ": unreadable PNG (bad chunk length)");
-        buf.resize(size_t(len) + 4);
-        std::memcpy(buf.data(), head + 4, 4);
-        in.read(reinterpret_cast<char *>(buf.data() + 4), len);
-        unsigned char crc[4];
-        in.read(reinterpret_cast<char *>(crc), 4);
-        if (!in)
+        if (f.size() - at - 8 < size_t(len) + 4)
             throw Error(path + ": unreadable PNG (truncated inside a chunk)");
-        const std::uint32_t want = (std::uint32_t(crc[0]) << 24) | (std::uint32_t(crc[1]) << 16) |
-                                   (std::uint32_t(crc[2]) << 8) | crc[3];
-        if ((crc32_ieee(buf.data(), buf.size(), 0xFFFFFFFFu) ^ 0xFFFFFFFFu) != want)
+        const unsigned char *type = &f[at + 4];
+        const std::uint32_t want = be32(&f[at + 8 + len]);
+        if ((crc32_ieee(type, size_t(len) + 4, 0xFFFFFFFFu) ^ 0xFFFFFFFFu) != want)
             throw Error(path + ": unreadable PNG (chunk CRC mismatch: corrupt data)");
-        if (!seen_ihdr && std::memcmp(head + 4, "IHDR", 4))
+        if (!seen_ihdr && std::memcmp(type, "IHDR", 4))
             throw Error(path + ": unreadable PNG (first chunk is not IHDR)");
         seen_ihdr = true;
-        if (!std::memcmp(head + 4, "IEND", 4))
+        if (!std::memcmp(type, "IEND", 4))
             return;
+        at += 12 + size_t(len);
     }
 }
 } // namespace
 
 cv::Mat read_gray_png(const std::string &path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in)
+    // One read: the checks and the decoder work on the same bytes.
+    std::FILE *fp = std::fopen(path.c_str(), "rb");
+    if (!fp)
         throw Error(path + ": cannot open (missing or unreadable)");
-    unsigned char sig[8] = {0};
-    in.read(reinterpret_cast<char *>(sig), 8);
-    static const unsigned char kSig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
-    if (in.gcount() != 8 || std::memcmp(sig, kSig, 8))
-        throw Error(path + ": not a PNG file (bad signature)");
-    check_png_chunks(in, path);
-    in.close();
+    std::vector<unsigned char> bytes;
+    unsigned char chunk[1 << 16];
+    size_t got;
+    while ((got = std::fread(chunk, 1, sizeof chunk, fp)) > 0) {
+        bytes.insert(bytes.end(), chunk, chunk + got);
+        if (bytes.size() > (size_t(1) << 31)) {
+            std::fclose(fp);
+            throw Error(path + ": too large for a frame (over 2 GB)");
+        }
+    }
+    const bool failed = std::ferror(fp) != 0;
+    std::fclose(fp);
+    if (failed)
+        throw Error(path + ": cannot read (I/O error)");
+    check_png_chunks(bytes, path);
     cv::Mat m;
     try {
-        m = cv::imread(path, cv::IMREAD_UNCHANGED);
+        m = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
     } catch (const cv::Exception &) {
         m.release();
     }
