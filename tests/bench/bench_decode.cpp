@@ -1,12 +1,16 @@
 // Decode benchmark: the psp default set (12 frames) on 640x480 and 1920x1200 captures of the
-// standard scene. Milliseconds (median of several runs) for
-//   - the memory-bandwidth bound: reading the 8-bit frame stack once (all cores),
-//   - the OpenCL psp kernel (coordinate, modulation, reason) and the whole decode() on OpenCL,
+// standard scene. Milliseconds, best and median of several warm runs, for
+//   - the memory-bandwidth bound: reading the 8-bit frame stack once with every core (threads
+//     started before the clock and released together, so only the reading is timed),
+//   - the OpenCL psp kernel alone (enqueue and finish; buffers and outputs set up beforehand),
+//     with coordinate, modulation and reason only and with the phase and mean too, its ratio to
+//     the bound, the whole ocl::psp() call and the whole decode() on OpenCL,
 //   - the C++ reference decode,
 //   - OpenCV structured_light: SinusoidalPattern::computePhaseMap (PSP, 3 of the frames) and
 //     unwrapPhaseMap, and GrayCodePattern::getProjPixel over every pixel of its own patterns,
 //   - triangulation (geometry::Triangulator) of the decoded columns,
 // and the peak resident memory. Numbers only: nothing here passes or fails on time.
+// `bench_decode --opencl` prints the bound and the OpenCL lines only.
 #include "core/timer.hpp"
 #include "decode/decoder.hpp"
 #include "geometry/triangulate.hpp"
@@ -17,10 +21,15 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/structured_light.hpp>
 
+#include <immintrin.h>
+
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
+#include <ctime>
 #include <functional>
 #include <thread>
 #include <vector>
@@ -29,47 +38,118 @@ using namespace fringe;
 
 namespace {
 
-double median_ms(int runs, const std::function<void()> &f) {
+// Wall time and the CPU time of the process (every thread), best and median of the runs.
+struct Times {
+    double best, median, cpu_best;
+};
+double cpu_ms() {
+    timespec ts{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
+}
+Times times_ms(int runs, const std::function<void()> &f) {
     f(); // warm up
-    std::vector<double> t;
+    std::vector<double> t, c;
     for (int i = 0; i < runs; ++i) {
+        const double c0 = cpu_ms();
         core::Stopwatch sw;
         f();
         t.push_back(sw.elapsed_ms());
+        c.push_back(cpu_ms() - c0);
     }
     std::sort(t.begin(), t.end());
-    return t[t.size() / 2];
+    return {t.front(), t[t.size() / 2], *std::min_element(c.begin(), c.end())};
+}
+double median_ms(int runs, const std::function<void()> &f) {
+    return times_ms(runs, f).median;
 }
 
-// Reads every byte of the stack once with all cores (64-bit loads, summed so nothing is elided).
-double bandwidth_ms(const io::FrameStack &st, int runs) {
+// Sum of the 64-bit words [a, b) of p, 32-byte loads where the CPU has AVX2.
+__attribute__((target("avx2"))) std::uint64_t sum_avx2(const std::uint64_t *p, size_t a, size_t b) {
+    __m256i s0 = _mm256_setzero_si256(), s1 = s0, s2 = s0, s3 = s0;
+    size_t i = a;
+    for (; i + 16 <= b; i += 16) {
+        s0 = _mm256_add_epi64(s0, _mm256_loadu_si256(reinterpret_cast<const __m256i *>(p + i)));
+        s1 = _mm256_add_epi64(s1, _mm256_loadu_si256(reinterpret_cast<const __m256i *>(p + i + 4)));
+        s2 = _mm256_add_epi64(s2, _mm256_loadu_si256(reinterpret_cast<const __m256i *>(p + i + 8)));
+        s3 =
+            _mm256_add_epi64(s3, _mm256_loadu_si256(reinterpret_cast<const __m256i *>(p + i + 12)));
+    }
+    std::uint64_t lanes[4];
+    _mm256_storeu_si256(reinterpret_cast<__m256i *>(lanes),
+                        _mm256_add_epi64(_mm256_add_epi64(s0, s1), _mm256_add_epi64(s2, s3)));
+    std::uint64_t s = lanes[0] + lanes[1] + lanes[2] + lanes[3];
+    for (; i < b; ++i)
+        s += p[i];
+    return s;
+}
+std::uint64_t sum_words(const std::uint64_t *p, size_t a, size_t b) {
+    static const bool avx2 = __builtin_cpu_supports("avx2");
+    if (avx2)
+        return sum_avx2(p, a, b);
+    std::uint64_t s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+    size_t i = a;
+    for (; i + 4 <= b; i += 4) {
+        s0 += p[i];
+        s1 += p[i + 1];
+        s2 += p[i + 2];
+        s3 += p[i + 3];
+    }
+    for (; i < b; ++i)
+        s0 += p[i];
+    return s0 + s1 + s2 + s3;
+}
+
+// Reads every byte of the stack once with all cores. The helper threads start once and wait
+// (yielding) until released; the calling thread reads its share too. A run's time is from the
+// first share's start to the last share's end: thread start-up and wake-up are not in it.
+Times bandwidth_ms(const io::FrameStack &st, int runs) {
+    using clock = std::chrono::steady_clock;
     const auto *base = reinterpret_cast<const std::uint64_t *>(st.data());
     const size_t words = st.frame_bytes() * st.frames.size() / 8;
     const unsigned nt = std::max(1u, std::thread::hardware_concurrency());
+    std::atomic<int> go{0};
+    std::atomic<unsigned> done{0};
     std::atomic<std::uint64_t> sink{0};
-    return median_ms(runs, [&] {
-        std::vector<std::thread> th;
-        for (unsigned t = 0; t < nt; ++t)
-            th.emplace_back([&, t] {
-                const size_t a = words * t / nt, b = words * (t + 1) / nt;
-                std::uint64_t s0 = 0, s1 = 0, s2 = 0, s3 = 0;
-                size_t i = a;
-                for (; i + 4 <= b; i += 4) {
-                    s0 += base[i];
-                    s1 += base[i + 1];
-                    s2 += base[i + 2];
-                    s3 += base[i + 3];
-                }
-                for (; i < b; ++i)
-                    s0 += base[i];
-                sink += s0 + s1 + s2 + s3;
-            });
-        for (auto &x : th)
-            x.join();
-    });
+    std::vector<clock::time_point> t0(nt), t1(nt);
+    auto share = [&](unsigned t) {
+        t0[t] = clock::now();
+        sink += sum_words(base, words * t / nt, words * (t + 1) / nt);
+        t1[t] = clock::now();
+    };
+    const int total = runs + 1; // the first one warms up
+    std::vector<std::thread> th;
+    for (unsigned t = 1; t < nt; ++t)
+        th.emplace_back([&, t] {
+            for (int r = 1; r <= total; ++r) {
+                while (go.load(std::memory_order_acquire) < r)
+                    std::this_thread::yield();
+                share(t);
+                done.fetch_add(1, std::memory_order_release);
+            }
+        });
+    std::vector<double> wall, cpu;
+    for (int r = 1; r <= total; ++r) {
+        const double c0 = cpu_ms();
+        go.store(r, std::memory_order_release);
+        share(0);
+        while (done.load(std::memory_order_acquire) < static_cast<unsigned>(r) * (nt - 1))
+            std::this_thread::yield();
+        const double c1 = cpu_ms();
+        if (r == 1)
+            continue;
+        const auto first = *std::min_element(t0.begin(), t0.end());
+        const auto last = *std::max_element(t1.begin(), t1.end());
+        wall.push_back(std::chrono::duration<double, std::milli>(last - first).count());
+        cpu.push_back(c1 - c0);
+    }
+    for (auto &x : th)
+        x.join();
+    std::sort(wall.begin(), wall.end());
+    return {wall.front(), wall[wall.size() / 2], *std::min_element(cpu.begin(), cpu.end())};
 }
 
-void bench(cv::Size cam, int runs) {
+void bench(cv::Size cam, int runs, bool opencl_only) {
     render::RigSpec spec;
     spec.camera = cam;
     spec.camera_f = 1800.0 * cam.width / 640.0; // the standard field of view
@@ -90,9 +170,15 @@ void bench(cv::Size cam, int runs) {
                 sw.elapsed_ms());
 
     const decode::DecodeParams p;
-    const double bw = bandwidth_ms(st, runs);
-    std::printf("  %-46s %9.2f ms  (%.1f GB/s)\n", "bandwidth bound (read the stack once)", bw,
-                st.frame_bytes() * st.frames.size() / bw / 1e6);
+    const double mb = st.frame_bytes() * st.frames.size() / 1e6;
+    const Times bw = bandwidth_ms(st, 4 * runs);
+    // Columns: best wall time, median wall time, least CPU time of the process (all threads).
+    auto line = [](const char *what, const Times &t) {
+        std::printf("  %-48s best %8.2f ms  median %8.2f ms  cpu %8.2f ms\n", what, t.best,
+                    t.median, t.cpu_best);
+    };
+    line("bandwidth bound (read the stack once)", bw);
+    std::printf("  %-48s      %8.1f GB/s\n", "  best read rate", mb / bw.best);
 
     auto ratio = decode::typical_level_ratios(set, patterns::Axis::X, st, p);
     for (auto &v : ratio)
@@ -101,18 +187,28 @@ void bench(cv::Size cam, int runs) {
     std::string why;
     ocl::Runtime *rt = ocl::Runtime::get(&why);
     if (rt) {
-        const double k = median_ms(runs, [&] {
-            ocl::psp(*rt, set, patterns::Axis::X, st, p, ratio, coord, mod, ph, mean, reason,
-                     false);
-        });
-        std::printf("  %-46s %9.2f ms  (%.1fx the bound)  [%s]\n", "OpenCL psp kernel", k, k / bw,
-                    rt->device_name().c_str());
-        const double d =
-            median_ms(runs, [&] { decode::decode(set, st, p, decode::Device::OpenCL); });
-        std::printf("  %-46s %9.2f ms\n", "decode() on OpenCL (+ ratios, mixed-pixel test)", d);
+        std::printf("  OpenCL device: %s\n", rt->device_name().c_str());
+        for (const bool aux : {false, true}) {
+            ocl::PspJob job(*rt, set, patterns::Axis::X, st, p, ratio, coord, mod, ph, mean, reason,
+                            aux);
+            const Times k = times_ms(4 * runs, [&] { job.run(); });
+            line(aux ? "OpenCL psp kernel + phase, mean (enqueue+finish)"
+                     : "OpenCL psp kernel: coord, mod, reason",
+                 k);
+            std::printf("  %-48s      %8.1fx (best / best; cpu / cpu %.1fx)\n",
+                        "  ratio to the bound", k.best / bw.best, k.cpu_best / bw.cpu_best);
+        }
+        line("ocl::psp() call (set-up, kernel)", times_ms(runs, [&] {
+                 ocl::psp(*rt, set, patterns::Axis::X, st, p, ratio, coord, mod, ph, mean, reason,
+                          false);
+             }));
+        line("decode() on OpenCL (+ ratios, mixed-pixel test)",
+             times_ms(runs, [&] { decode::decode(set, st, p, decode::Device::OpenCL); }));
     } else {
         std::printf("  OpenCL: unavailable (%s)\n", why.c_str());
     }
+    if (opencl_only)
+        return;
     const double ref = median_ms(std::max(1, runs / 3), [&] {
         decode::psp_reference(set, patterns::Axis::X, st, p, ratio, coord, mod, ph, mean, reason);
     });
@@ -177,8 +273,9 @@ void bench(cv::Size cam, int runs) {
 
 } // namespace
 
-int main() {
-    bench({640, 480}, 15);
-    bench({1920, 1200}, 9);
+int main(int argc, char **argv) {
+    const bool opencl_only = argc > 1 && std::strcmp(argv[1], "--opencl") == 0;
+    bench({640, 480}, 15, opencl_only);
+    bench({1920, 1200}, 9, opencl_only);
     return 0;
 }

@@ -6,6 +6,7 @@
 #include "core/error.hpp"
 #include "decode/phase.hpp"
 
+#include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -163,92 +164,133 @@ void sync_outputs(Runtime &rt, PhaseOutputs &o, cv::Mat &coord, cv::Mat &mod, cv
 }
 } // namespace
 
+struct PspJob::Impl {
+    Runtime &rt;
+    FrameBuffer fb;
+    Buffer blev, bper, bcoef, bprm, bratio;
+    PhaseOutputs o;
+    cv::Mat &coord, &modulation, &phase, &mean, &reason;
+    std::vector<float> ratio, prm;
+    LevelTables t;
+    cl_kernel k = nullptr;
+    bool fixed = false;
+    int nlev = 0;
+    Impl(Runtime &r, cv::Mat &c, cv::Mat &m, cv::Mat &ph, cv::Mat &mn, cv::Mat &re)
+        : rt(r), coord(c), modulation(m), phase(ph), mean(mn), reason(re) {}
+};
+
+PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &frames,
+               const decode::DecodeParams &p, const std::vector<float> &ratio_min, cv::Mat &coord,
+               cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason, bool aux,
+               bool specialise)
+    : d_(std::make_unique<Impl>(rt, coord, modulation, phase, mean, reason)) {
+    Impl &j = *d_;
+    const auto lv = axis_levels(set, axis);
+    if (lv.empty())
+        throw Error("psp: no levels for this axis");
+    if (ratio_min.size() != lv.size())
+        throw Error("psp: one modulation ratio per level expected");
+    j.nlev = static_cast<int>(lv.size());
+    upload_frames(rt, frames, j.fb);
+    j.t = level_tables(lv);
+    const LevelTables &t = j.t;
+    const float extent = static_cast<float>(extent_of(set, axis));
+    const float p0 = t.periods[0];
+    j.prm = {static_cast<float>(frames.full_scale()), extent, extent + 0.5f * (p0 - extent),
+             static_cast<float>(p.unwrap_tolerance),  0.0f,   static_cast<float>(p.shadow_level),
+             static_cast<float>(p.min_modulation)};
+    j.ratio = ratio_min;
+    make_input(rt, j.bratio, j.ratio.data(), j.ratio.size() * sizeof(float));
+    make_input(rt, j.blev, t.levels.data(), t.levels.size() * sizeof(cl_int4));
+    make_input(rt, j.bper, t.periods.data(), t.periods.size() * sizeof(float));
+    make_input(rt, j.bcoef, t.coef.data(), t.coef.size() * sizeof(float));
+    make_input(rt, j.bprm, j.prm.data(), j.prm.size() * sizeof(float));
+    alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, aux, j.o);
+    bool all_linear = true;
+    for (const auto *l : lv)
+        all_linear &= decode::algorithm_is_linear(l->algorithm);
+    j.fixed = all_linear && specialise;
+    if (!j.fixed) {
+        j.k = rt.kernel("psp_decode");
+        return;
+    }
+    // The layout as build-time constants: one program per layout, cached.
+    std::ostringstream d;
+    d.precision(9);
+    auto list = [&](const char *name, auto get, size_t count) {
+        d << " -D" << name << "=";
+        for (size_t i = 0; i < count; ++i)
+            d << (i ? "," : "") << get(i);
+    };
+    d << "-DPSP_T=" << (j.fb.is16 ? "ushort" : "uchar") << " -DPSP_NLEV=" << lv.size();
+    // Hexadecimal float literals: exact, and valid for every value including 0.
+    auto hex = [](float v) {
+        std::ostringstream h;
+        h << std::hexfloat << v << "f";
+        return h.str();
+    };
+    auto first = [&](size_t i) { return std::to_string(lv[i]->first_frame); };
+    auto steps = [&](size_t i) { return std::to_string(lv[i]->steps); };
+    auto period = [&](size_t i) { return hex(t.periods[i]); };
+    auto coef = [&](size_t i) { return hex(t.coef[i]); };
+    list("PSP_FIRST", first, lv.size());
+    list("PSP_STEPS", steps, lv.size());
+    list("PSP_PERIODS", period, lv.size());
+    list("PSP_COEFS", coef, t.coef.size());
+    j.k = rt.specialized_kernel(d.str(), "psp_fixed16");
+}
+
+PspJob::~PspJob() = default;
+
+void PspJob::run() {
+    Impl &j = *d_;
+    cl_kernel k = j.k;
+    // Arguments set on every run: the kernel object is shared by every job of its layout.
+    if (j.fixed) {
+        arg_mem(k, 0, j.fb.buf);
+        arg(k, 1, static_cast<cl_int>(j.fb.npix));
+        arg_mem(k, 2, j.bprm);
+        arg_mem(k, 3, j.bratio);
+        arg_mem(k, 4, j.o.coord);
+        arg_mem(k, 5, j.o.mod);
+        arg_mem(k, 6, j.o.reason);
+        arg_mem(k, 7, j.o.phase);
+        arg_mem(k, 8, j.o.mean);
+        launch(j.rt, k, (j.fb.npix + 15) / 16); // 16 pixels per work-item
+    } else {
+        arg_mem(k, 0, j.fb.buf);
+        arg(k, 1, static_cast<cl_int>(j.fb.is16));
+        arg(k, 2, static_cast<cl_int>(j.fb.npix));
+        arg(k, 3, static_cast<cl_int>(j.nlev));
+        arg_mem(k, 4, j.blev);
+        arg_mem(k, 5, j.bper);
+        arg_mem(k, 6, j.bcoef);
+        arg_mem(k, 7, j.bprm);
+        arg_mem(k, 8, j.o.coord);
+        arg_mem(k, 9, j.o.mod);
+        arg_mem(k, 10, j.o.phase);
+        arg_mem(k, 11, j.o.mean);
+        arg_mem(k, 12, j.o.reason);
+        arg_mem(k, 13, j.bratio);
+        launch(j.rt, k, j.fb.npix);
+    }
+    check(clFinish(j.rt.queue()), "clFinish");
+}
+
+void PspJob::sync() {
+    Impl &j = *d_;
+    sync_outputs(j.rt, j.o, j.coord, j.modulation, j.phase, j.mean, j.reason);
+    check(clFinish(j.rt.queue()), "clFinish");
+}
+
 void psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &frames,
          const decode::DecodeParams &p, const std::vector<float> &ratio_min, cv::Mat &coord,
          cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason, bool aux,
          bool specialise) {
-    const auto lv = axis_levels(set, axis);
-    if (lv.empty())
-        throw Error("psp: no levels for this axis");
-    FrameBuffer fb;
-    upload_frames(rt, frames, fb);
-    const LevelTables t = level_tables(lv);
-    const float extent = static_cast<float>(extent_of(set, axis));
-    const float p0 = t.periods[0];
-    const std::vector<float> prm = {
-        static_cast<float>(frames.full_scale()), extent, extent + 0.5f * (p0 - extent),
-        static_cast<float>(p.unwrap_tolerance),  0.0f,   static_cast<float>(p.shadow_level),
-        static_cast<float>(p.min_modulation)};
-    if (ratio_min.size() != lv.size())
-        throw Error("psp: one modulation ratio per level expected");
-    Buffer blev, bper, bcoef, bprm, bratio;
-    make_input(rt, bratio, ratio_min.data(), ratio_min.size() * sizeof(float));
-    make_input(rt, blev, t.levels.data(), t.levels.size() * sizeof(cl_int4));
-    make_input(rt, bper, t.periods.data(), t.periods.size() * sizeof(float));
-    make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
-    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
-    PhaseOutputs o;
-    alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, aux, o);
-    bool all_linear = true;
-    for (const auto *l : lv)
-        all_linear &= decode::algorithm_is_linear(l->algorithm);
-    if (all_linear && specialise) {
-        // The layout as build-time constants: one program per layout, cached.
-        std::ostringstream d;
-        d.precision(9);
-        auto list = [&](const char *name, auto get, size_t count) {
-            d << " -D" << name << "=";
-            for (size_t j = 0; j < count; ++j)
-                d << (j ? "," : "") << get(j);
-        };
-        d << "-DPSP_T=" << (fb.is16 ? "ushort" : "uchar") << " -DPSP_NLEV=" << lv.size();
-        // Hexadecimal float literals: exact, and valid for every value including 0.
-        auto hex = [](float v) {
-            std::ostringstream h;
-            h << std::hexfloat << v << "f";
-            return h.str();
-        };
-        auto first = [&](size_t j) { return std::to_string(lv[j]->first_frame); };
-        auto steps = [&](size_t j) { return std::to_string(lv[j]->steps); };
-        auto period = [&](size_t j) { return hex(t.periods[j]); };
-        auto coef = [&](size_t j) { return hex(t.coef[j]); };
-        list("PSP_FIRST", first, lv.size());
-        list("PSP_STEPS", steps, lv.size());
-        list("PSP_PERIODS", period, lv.size());
-        list("PSP_COEFS", coef, t.coef.size());
-        cl_kernel k = rt.specialized_kernel(d.str(), "psp_fixed16");
-        arg_mem(k, 0, fb.buf);
-        arg(k, 1, static_cast<cl_int>(fb.npix));
-        arg_mem(k, 2, bprm);
-        arg_mem(k, 3, bratio);
-        arg_mem(k, 4, o.coord);
-        arg_mem(k, 5, o.mod);
-        arg_mem(k, 6, o.reason);
-        arg_mem(k, 7, o.phase);
-        arg_mem(k, 8, o.mean);
-        launch(rt, k, (fb.npix + 15) / 16); // 16 pixels per work-item
-        sync_outputs(rt, o, coord, modulation, phase, mean, reason);
-        check(clFinish(rt.queue()), "clFinish");
-        return;
-    }
-    cl_kernel k = rt.kernel("psp_decode");
-    arg_mem(k, 0, fb.buf);
-    arg(k, 1, static_cast<cl_int>(fb.is16));
-    arg(k, 2, static_cast<cl_int>(fb.npix));
-    arg(k, 3, static_cast<cl_int>(lv.size()));
-    arg_mem(k, 4, blev);
-    arg_mem(k, 5, bper);
-    arg_mem(k, 6, bcoef);
-    arg_mem(k, 7, bprm);
-    arg_mem(k, 8, o.coord);
-    arg_mem(k, 9, o.mod);
-    arg_mem(k, 10, o.phase);
-    arg_mem(k, 11, o.mean);
-    arg_mem(k, 12, o.reason);
-    arg_mem(k, 13, bratio);
-    launch(rt, k, fb.npix);
-    sync_outputs(rt, o, coord, modulation, phase, mean, reason);
-    check(clFinish(rt.queue()), "clFinish");
+    PspJob job(rt, set, axis, frames, p, ratio_min, coord, modulation, phase, mean, reason, aux,
+               specialise);
+    job.run();
+    job.sync();
 }
 
 void heterodyne(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStack &frames,

@@ -6,6 +6,8 @@
 #include "decode/decoder.hpp"
 #include "ocl/runtime.hpp"
 
+#include <memory>
+
 namespace fringe::ocl {
 
 // `aux` false skips the phase and mean outputs (they stay empty). `specialise`: use the kernel
@@ -14,6 +16,25 @@ void psp(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
          const io::FrameStack &frames, const decode::DecodeParams &p,
          const std::vector<float> &ratio_min, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
          cv::Mat &mean, cv::Mat &reason, bool aux = true, bool specialise = true);
+// psp() in its steps: the constructor uploads the tables, (re)allocates the outputs and picks the
+// kernel; run() enqueues the kernel alone and waits for it (any number of times: benchmarks);
+// sync() makes the outputs visible in the images. The frames and images must outlive the job.
+class PspJob {
+  public:
+    PspJob(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
+           const io::FrameStack &frames, const decode::DecodeParams &p,
+           const std::vector<float> &ratio_min, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
+           cv::Mat &mean, cv::Mat &reason, bool aux = true, bool specialise = true);
+    ~PspJob();
+    PspJob(const PspJob &) = delete;
+    PspJob &operator=(const PspJob &) = delete;
+    void run();
+    void sync();
+
+  private:
+    struct Impl;
+    std::unique_ptr<Impl> d_;
+};
 void heterodyne(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
                 const io::FrameStack &frames, const decode::DecodeParams &p, cv::Mat &coord,
                 cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
