@@ -30,6 +30,7 @@
 #include <cstdio>
 #include <cstring>
 #include <ctime>
+#include <sys/resource.h>
 #include <functional>
 #include <thread>
 #include <vector>
@@ -41,7 +42,13 @@ namespace {
 // Wall time and the CPU time of the process (every thread), best and median of the runs.
 struct Times {
     double best, median, cpu_best;
+    long faults = 0; // minor page faults per run (fresh memory touched)
 };
+long minor_faults() {
+    rusage u{};
+    getrusage(RUSAGE_SELF, &u);
+    return u.ru_minflt;
+}
 double cpu_ms() {
     timespec ts{};
     clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
@@ -50,6 +57,7 @@ double cpu_ms() {
 Times times_ms(int runs, const std::function<void()> &f) {
     f(); // warm up
     std::vector<double> t, c;
+    const long f0 = minor_faults();
     for (int i = 0; i < runs; ++i) {
         const double c0 = cpu_ms();
         core::Stopwatch sw;
@@ -58,7 +66,8 @@ Times times_ms(int runs, const std::function<void()> &f) {
         c.push_back(cpu_ms() - c0);
     }
     std::sort(t.begin(), t.end());
-    return {t.front(), t[t.size() / 2], *std::min_element(c.begin(), c.end())};
+    return {t.front(), t[t.size() / 2], *std::min_element(c.begin(), c.end()),
+            (minor_faults() - f0) / runs};
 }
 double median_ms(int runs, const std::function<void()> &f) {
     return times_ms(runs, f).median;
@@ -174,8 +183,8 @@ void bench(cv::Size cam, int runs, bool opencl_only) {
     const Times bw = bandwidth_ms(st, 4 * runs);
     // Columns: best wall time, median wall time, least CPU time of the process (all threads).
     auto line = [](const char *what, const Times &t) {
-        std::printf("  %-48s best %8.2f ms  median %8.2f ms  cpu %8.2f ms\n", what, t.best,
-                    t.median, t.cpu_best);
+        std::printf("  %-48s best %8.2f ms  median %8.2f ms  cpu %8.2f ms  faults %ld\n", what,
+                    t.best, t.median, t.cpu_best, t.faults);
     };
     line("bandwidth bound (read the stack once)", bw);
     std::printf("  %-48s      %8.1f GB/s\n", "  best read rate", mb / bw.best);

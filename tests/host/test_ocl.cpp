@@ -98,6 +98,24 @@ void psp_kernel_matches_reference(void **) {
         ocl::psp(*rt, f.set, Axis::X, f.frames, p, ratio, c3, m3, ph3, a3, r3, false);
         assert_true(ph3.empty() && a3.empty());
         compare(c1, r1, c3, r3, (std::string(name) + " (specialised kernel)").c_str(), m1, m3);
+        // The specialised kernel with the phase and mean (what decode() asks for): the phase
+        // within 1e-4 rad of the reference (modulo 2 pi) and the mean within 1e-2.
+        cv::Mat c4, m4, ph4, a4, r4;
+        ocl::psp(*rt, f.set, Axis::X, f.frames, p, ratio, c4, m4, ph4, a4, r4, true);
+        compare(c1, r1, c4, r4, (std::string(name) + " (specialised, with phase)").c_str(), m1, m4);
+        double worst_ph = 0, worst_mean = 0;
+        for (int y = 0; y < ph1.rows; ++y)
+            for (int x = 0; x < ph1.cols; ++x) {
+                double d = std::fabs(ph1.at<float>(y, x) - ph4.at<float>(y, x));
+                d = std::fmin(d, 2 * M_PI - d);
+                worst_ph = std::fmax(worst_ph, d);
+                worst_mean =
+                    std::fmax(worst_mean, std::fabs(a1.at<float>(y, x) - a4.at<float>(y, x)));
+            }
+        std::printf("%s: worst phase difference %.2e rad, worst mean difference %.2e\n", name,
+                    worst_ph, worst_mean);
+        assert_true(worst_ph < 1e-4);
+        assert_true(worst_mean < 1e-2 * (f.frames.bits == 16 ? 257 : 1));
         // An odd size: the last work-item holds fewer than 16 pixels.
         io::FrameStack odd;
         odd.bits = f.frames.bits;

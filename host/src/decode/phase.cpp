@@ -160,6 +160,12 @@ LinearEstimator linear_estimator(PhaseAlgorithm a, int steps) {
             break;
         }
     }
+    // sin and cos of multiples of pi/2 in double leave ~1e-16 where the weight is zero: make
+    // those exact zeros (the decoders then skip them).
+    for (auto *w : {&s, &c})
+        for (auto &v : *w)
+            if (std::fabs(v) < 1e-12)
+                v = 0.0;
     // Background: A = mean(I_n - B cos(phi + delta_n)), linear in the samples.
     const auto d = algorithm_shifts(a, steps);
     double mc = 0, ms = 0;

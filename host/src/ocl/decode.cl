@@ -299,139 +299,184 @@ __kernel void gray_psp_decode(__global const uchar *fr, int is16, int npix, int4
 }
 
 #ifdef PSP_NLEV
-// psp_decode for one layout fixed at build time (all levels linear): frame type PSP_T, level
-// count, first frames, steps, periods and coefficients are compile-time constants, so the loops
-// unroll. Same arithmetic as psp_decode.
-__constant int psp_first[PSP_NLEV] = {PSP_FIRST};
-__constant int psp_steps[PSP_NLEV] = {PSP_STEPS};
+// psp_decode for one layout fixed at build time (all levels linear). The build defines the frame
+// type PSP_T, the level count PSP_NLEV, the frames read PSP_NFRAMES, PSP_GROUPS (groups of 16
+// pixels per work-item), the periods PSP_PERIODS, the weights PSP_COEFS (s, c, a per sample, in
+// level order) and PSP_LEVELS: PSP_LEVEL(level, terms) per level, terms being one
+// PSP_TERM(sample, frame) per step. The code is straight-line (no loop to unroll), so the
+// weights fold in and zero weights drop out. Same decisions as psp_decode in cheaper
+// arithmetic: phases in turns (fractions of a cycle), squared modulations for the
+// level-to-level ratio test, one square root (the finest level's modulation, an output),
+// reciprocals of the periods folded.
 __constant float psp_period[PSP_NLEV] = {PSP_PERIODS};
-__constant float psp_coef[] = {PSP_COEFS};
+__constant float psp_coef[3 * PSP_NFRAMES] = {PSP_COEFS};
 
-// 16 consecutive pixels per work-item in explicit vectors (CPU devices vectorise these directly;
-// GPUs split them); the last, partial group runs the same arithmetic per pixel.
-inline float16 fast_atan2_16(float16 y, float16 x) {
+#define PSP_CAT_(a, b) a##b
+#define PSP_CAT(a, b) PSP_CAT_(a, b)
+#define PSP_TV PSP_CAT(PSP_T, 16)
+
+#define INV_TWO_PI 0.15915494309189533577f
+
+// The phase of (x, y) in turns, in [0, 1): fast_atan2(y, x) / 2 pi wrapped, the same
+// polynomial with its coefficients in turns. The max with FLT_MIN keeps 0 / 0 at 0.
+__attribute__((always_inline)) inline float16 phase_turns16(float16 y, float16 x) {
     const float16 ax = fabs(x), ay = fabs(y);
-    const float16 mx = fmax(ax, ay), mn = fmin(ax, ay);
-    const float16 a = select((float16)(0.0f), mn / mx, mx > 0.0f);
+    const float16 a = fmin(ax, ay) / fmax(fmax(ax, ay), FLT_MIN);
     const float16 s = a * a;
-    float16 r = ((((-0.0117212f * s + 0.05265332f) * s - 0.11643287f) * s + 0.19354346f) * s -
-                 0.33262347f) *
+    float16 r = (((((-0.0117212f * INV_TWO_PI) * s + (0.05265332f * INV_TWO_PI)) * s -
+                   (0.11643287f * INV_TWO_PI)) *
+                      s +
+                  (0.19354346f * INV_TWO_PI)) *
+                     s -
+                 (0.33262347f * INV_TWO_PI)) *
                     s +
-                0.99997726f;
+                (0.99997726f * INV_TWO_PI);
     r *= a;
-    r = select(r, 1.57079637f - r, ay > ax);
-    r = select(r, 3.14159274f - r, x < 0.0f);
-    return select(r, -r, y < 0.0f);
+    r = select(r, 0.25f - r, ay > ax);
+    r = select(r, 0.5f - r, x < 0.0f);
+    r = select(r, 1.0f - r, y < 0.0f);
+    // 1 - r rounds to 1 for r below 2^-25.
+    return select(r, (float16)(0.0f), r >= 1.0f);
+}
+
+// The unwrapping state of 16 pixels after the levels so far.
+typedef struct {
+    float16 x, m2, frac, bg;
+    int16 inconsistent;
+} psp_state16;
+
+// Level l, whose weighted sums are s, c and a, folded into the state.
+__attribute__((always_inline)) inline void psp_level16(psp_state16 *st, int l, float16 s, float16 c,
+                                                       float16 a, float top_wrap, float tol,
+                                                       const float *ratio2) {
+    const float16 f = phase_turns16(s, c);
+    const float16 m2 = s * s + c * c;
+    const float per = psp_period[l];
+    if (l == 0) {
+        const float16 x = f * per;
+        st->x = select(x, x - per, x >= top_wrap);
+        st->inconsistent = (int16)(0);
+    } else {
+        const float16 t = st->x * (1.0f / per) - f;
+        // Round to nearest, ties to even, for |t| < 2^22: adding 1.5 * 2^23 leaves the
+        // integer in the low mantissa bits (an integer subtraction, which fast-math cannot fold
+        // away as it could (t + c) - c).
+        const float16 k = convert_float16(as_int16(t + 12582912.0f) - 0x4B400000);
+        st->inconsistent |= (fabs(t - k) > tol) | (m2 < ratio2[l] * st->m2);
+        st->x = (k + f) * per;
+    }
+    st->m2 = m2;
+    st->frac = f;
+    st->bg = a;
+}
+
+typedef struct {
+    float16 coord, mod;
+    int16 reason;
+} psp_out16;
+
+// One group of 16 pixels: v the samples of the PSP_NFRAMES frames the levels read, sat where
+// one of them is at full scale.
+__attribute__((always_inline)) inline psp_out16
+psp_eval16(const float16 *v, int16 sat, psp_state16 *st, float full, float extent, float top_wrap,
+           float tol, float shadow, float minmod, const float *ratio2) {
+#define PSP_TERM(o, frame)                                                                         \
+    s += psp_coef[3 * (o)] * v[o];                                                                 \
+    c += psp_coef[3 * (o) + 1] * v[o];                                                             \
+    a += psp_coef[3 * (o) + 2] * v[o];
+#define PSP_LEVEL(l, terms)                                                                        \
+    {                                                                                              \
+        float16 s = (float16)(0.0f), c = (float16)(0.0f), a = (float16)(0.0f);                     \
+        terms psp_level16(st, l, s, c, a, top_wrap, tol, ratio2);                                  \
+    }
+    PSP_LEVELS
+#undef PSP_LEVEL
+#undef PSP_TERM
+    psp_out16 out;
+    out.mod = sqrt(st->m2);
+    int16 r = (int16)(R_VALID);
+    r = select(r, (int16)(R_LOWMOD), out.mod < minmod * full);
+    r = select(r, (int16)(R_SHADOW), st->bg + out.mod < shadow * full);
+    r = select(r, (int16)(R_SATURATED), sat);
+    r = select(r, (int16)(R_UNWRAP), (r == R_VALID) & st->inconsistent);
+    r = select(r, (int16)(R_OUTSIDE), (r == R_VALID) & ((st->x < -0.5f) | (st->x > extent - 0.5f)));
+    out.coord = select((float16)(NAN), st->x, r == R_VALID);
+    out.reason = r;
+    return out;
 }
 
 __kernel void psp_fixed16(__global const PSP_T *fr, int npix, __global const float *prm,
                           __global const float *ratio_min, __global float *coord,
                           __global float *modulation, __global uchar *reason, __global float *phase,
                           __global float *mean) {
-    const size_t base = (size_t)get_global_id(0) * 16, n = (size_t)npix;
-    if (base >= n)
-        return;
+    const size_t n = (size_t)npix;
     const float full = prm[0], extent = prm[1], top_wrap = prm[2], tol = prm[3];
-    if (base + 16 > n) {
-        for (size_t i = base; i < n; ++i) {
-            int sat = 0, inconsistent = 0, o = 0;
-            float x = 0.0f, prev_mod = 0.0f, mod = 0.0f, bg = 0.0f, last_ph = 0.0f;
-            for (int l = 0; l < PSP_NLEV; ++l) {
-                float s = 0.0f, c = 0.0f, a = 0.0f;
-                for (int k = 0; k < psp_steps[l]; ++k) {
-                    const float v = (float)fr[(size_t)(psp_first[l] + k) * n + i];
-                    sat |= v >= full;
-                    s += psp_coef[3 * o] * v;
-                    c += psp_coef[3 * o + 1] * v;
-                    a += psp_coef[3 * o + 2] * v;
-                    ++o;
-                }
-                float ph = fast_atan2(s, c);
-                if (ph < 0.0f)
-                    ph += TWO_PI;
-                if (ph >= TWO_PI)
-                    ph = 0.0f;
-                last_ph = ph;
-                mod = sqrt(s * s + c * c);
-                bg = a;
-                const float per = psp_period[l];
-                const float frac = ph / TWO_PI;
-                if (l == 0) {
-                    x = frac * per;
-                    if (x >= top_wrap)
-                        x -= per;
-                } else {
-                    const float t = x / per - frac;
-                    const float kk = rint(t);
-                    if (fabs(t - kk) > tol || mod < ratio_min[l] * prev_mod)
-                        inconsistent = 1;
-                    x = (kk + frac) * per;
-                }
-                prev_mod = mod;
-            }
-            uchar r = signal_reason(sat, bg, mod, full, prm[5], prm[6]);
-            if (r == R_VALID && inconsistent)
-                r = R_UNWRAP;
-            if (r == R_VALID && (x < -0.5f || x > extent - 0.5f))
-                r = R_OUTSIDE;
-            coord[i] = r == R_VALID ? x : NAN;
-            modulation[i] = mod;
-            reason[i] = r;
+    const float shadow = prm[5], minmod = prm[6];
+    // mod < ratio * prev_mod as mod^2 < ratio^2 prev_mod^2 (a ratio <= 0 accepts every pixel).
+    float ratio2[PSP_NLEV];
+    for (int l = 0; l < PSP_NLEV; ++l)
+        ratio2[l] = ratio_min[l] > 0.0f ? ratio_min[l] * ratio_min[l] : -1.0f;
+    for (int g = 0; g < PSP_GROUPS; ++g) {
+        const size_t base = ((size_t)get_global_id(0) * PSP_GROUPS + g) * 16;
+        if (base >= n)
+            return;
+        psp_state16 st;
+        if (base + 16 <= n) {
+            float16 v[PSP_NFRAMES];
+            PSP_TV hi = (PSP_TV)(0);
+#define PSP_LEVEL(l, terms) terms
+#define PSP_TERM(o, frame)                                                                         \
+    {                                                                                              \
+        const PSP_TV raw = vload16(0, fr + (size_t)(frame)*n + base);                              \
+        hi = max(hi, raw);                                                                         \
+        v[o] = convert_float16(raw);                                                               \
+    }
+            PSP_LEVELS
+#undef PSP_TERM
+            const psp_out16 out = psp_eval16(v, convert_float16(hi) >= full, &st, full, extent,
+                                             top_wrap, tol, shadow, minmod, ratio2);
+            // Whole aligned vectors: the outputs start on 64-byte boundaries (page-aligned
+            // images) and base is a multiple of 16.
+            *(__global float16 *)(coord + base) = out.coord;
+            *(__global float16 *)(modulation + base) = out.mod;
+            *(__global uchar16 *)(reason + base) = convert_uchar16(out.reason);
             if (phase)
-                phase[i] = last_ph;
+                *(__global float16 *)(phase + base) = st.frac * TWO_PI;
             if (mean)
-                mean[i] = bg;
-        }
-        return;
-    }
-    int16 sat = (int16)(0), inconsistent = (int16)(0);
-    float16 x = (float16)(0.0f), prev_mod = (float16)(0.0f), mod = (float16)(0.0f),
-            bg = (float16)(0.0f), last_ph = (float16)(0.0f);
-    int o = 0;
-#pragma unroll
-    for (int l = 0; l < PSP_NLEV; ++l) {
-        float16 s = (float16)(0.0f), c = (float16)(0.0f), a = (float16)(0.0f);
-#pragma unroll
-        for (int k = 0; k < psp_steps[l]; ++k) {
-            const float16 v =
-                convert_float16(vload16(0, fr + (size_t)(psp_first[l] + k) * n + base));
-            sat |= v >= full;
-            s += psp_coef[3 * o] * v;
-            c += psp_coef[3 * o + 1] * v;
-            a += psp_coef[3 * o + 2] * v;
-            ++o;
-        }
-        float16 ph = fast_atan2_16(s, c);
-        ph = select(ph, ph + TWO_PI, ph < 0.0f);
-        ph = select(ph, (float16)(0.0f), ph >= TWO_PI);
-        last_ph = ph;
-        mod = sqrt(s * s + c * c);
-        bg = a;
-        const float per = psp_period[l];
-        const float16 frac = ph / TWO_PI;
-        if (l == 0) {
-            x = frac * per;
-            x = select(x, x - per, x >= top_wrap);
+                *(__global float16 *)(mean + base) = st.bg;
         } else {
-            const float16 t = x / per - frac;
-            const float16 kk = rint(t);
-            inconsistent |= (fabs(t - kk) > tol) | (mod < ratio_min[l] * prev_mod);
-            x = (kk + frac) * per;
+            // The last, partial group: the same arithmetic on the pixels that exist.
+            const int m = (int)(n - base);
+            float16 v[PSP_NFRAMES];
+            int16 sat = (int16)(0);
+            float lane[16];
+#define PSP_TERM(o, frame)                                                                         \
+    for (int j = 0; j < 16; ++j)                                                                   \
+        lane[j] = j < m ? (float)fr[(size_t)(frame)*n + base + j] : 0.0f;                          \
+    v[o] = vload16(0, lane);                                                                       \
+    sat |= v[o] >= full;
+            PSP_LEVELS
+#undef PSP_TERM
+#undef PSP_LEVEL
+            const psp_out16 out =
+                psp_eval16(v, sat, &st, full, extent, top_wrap, tol, shadow, minmod, ratio2);
+            float c16[16], m16[16], f16[16], b16[16];
+            int r16[16];
+            vstore16(out.coord, 0, c16);
+            vstore16(out.mod, 0, m16);
+            vstore16(st.frac, 0, f16);
+            vstore16(st.bg, 0, b16);
+            vstore16(out.reason, 0, r16);
+            for (int j = 0; j < m; ++j) {
+                coord[base + j] = c16[j];
+                modulation[base + j] = m16[j];
+                reason[base + j] = (uchar)r16[j];
+                if (phase)
+                    phase[base + j] = f16[j] * TWO_PI;
+                if (mean)
+                    mean[base + j] = b16[j];
+            }
         }
-        prev_mod = mod;
     }
-    int16 r = (int16)(R_VALID);
-    r = select(r, (int16)(R_LOWMOD), mod < prm[6] * full);
-    r = select(r, (int16)(R_SHADOW), bg + mod < prm[5] * full);
-    r = select(r, (int16)(R_SATURATED), sat);
-    r = select(r, (int16)(R_UNWRAP), (r == R_VALID) & inconsistent);
-    r = select(r, (int16)(R_OUTSIDE), (r == R_VALID) & ((x < -0.5f) | (x > extent - 0.5f)));
-    vstore16(select((float16)(NAN), x, r == R_VALID), 0, coord + base);
-    vstore16(mod, 0, modulation + base);
-    vstore16(convert_uchar16(r), 0, reason + base);
-    if (phase)
-        vstore16(last_ph, 0, phase + base);
-    if (mean)
-        vstore16(bg, 0, mean + base);
 }
 #endif

@@ -122,7 +122,9 @@ void arg_mem(cl_kernel k, cl_uint i, const Buffer &b) {
     check(clSetKernelArg(k, i, sizeof(cl_mem), b.mem ? &b.mem : nullptr), "clSetKernelArg");
 }
 void launch(Runtime &rt, cl_kernel k, int npix) {
-    const size_t local = 64;
+    size_t local = 64;
+    if (getenv("FRINGE_LOCAL"))
+        local = atoi(getenv("FRINGE_LOCAL"));
     const size_t global = (static_cast<size_t>(npix) + local - 1) / local * local;
     check(clEnqueueNDRangeKernel(rt.queue(), k, 1, nullptr, &global, &local, 0, nullptr, nullptr),
           "clEnqueueNDRangeKernel");
@@ -163,6 +165,9 @@ void sync_outputs(Runtime &rt, PhaseOutputs &o, cv::Mat &coord, cv::Mat &mod, cv
     sync_output(rt, o.mean, mean);
 }
 } // namespace
+
+// Groups of 16 pixels per work-item of psp_fixed16.
+constexpr int kPspGroups = 4;
 
 struct PspJob::Impl {
     Runtime &rt;
@@ -222,21 +227,28 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
         for (size_t i = 0; i < count; ++i)
             d << (i ? "," : "") << get(i);
     };
-    d << "-DPSP_T=" << (j.fb.is16 ? "ushort" : "uchar") << " -DPSP_NLEV=" << lv.size();
+    int nframes = 0;
+    for (const auto *l : lv)
+        nframes += l->steps;
+    d << "-DPSP_T=" << (j.fb.is16 ? "ushort" : "uchar") << " -DPSP_NLEV=" << lv.size()
+      << " -DPSP_NFRAMES=" << nframes << " -DPSP_GROUPS=" << kPspGroups;
     // Hexadecimal float literals: exact, and valid for every value including 0.
     auto hex = [](float v) {
         std::ostringstream h;
         h << std::hexfloat << v << "f";
         return h.str();
     };
-    auto first = [&](size_t i) { return std::to_string(lv[i]->first_frame); };
-    auto steps = [&](size_t i) { return std::to_string(lv[i]->steps); };
     auto period = [&](size_t i) { return hex(t.periods[i]); };
     auto coef = [&](size_t i) { return hex(t.coef[i]); };
-    list("PSP_FIRST", first, lv.size());
-    list("PSP_STEPS", steps, lv.size());
     list("PSP_PERIODS", period, lv.size());
     list("PSP_COEFS", coef, t.coef.size());
+    d << " -DPSP_LEVELS=";
+    for (size_t i = 0; i < lv.size(); ++i) {
+        d << "PSP_LEVEL(" << i << ",";
+        for (int k = 0; k < lv[i]->steps; ++k)
+            d << "PSP_TERM(" << t.levels[i].s[3] + k << "," << lv[i]->first_frame + k << ")";
+        d << ")";
+    }
     j.k = rt.specialized_kernel(d.str(), "psp_fixed16");
 }
 
@@ -256,7 +268,8 @@ void PspJob::run() {
         arg_mem(k, 6, j.o.reason);
         arg_mem(k, 7, j.o.phase);
         arg_mem(k, 8, j.o.mean);
-        launch(j.rt, k, (j.fb.npix + 15) / 16); // 16 pixels per work-item
+        const int per_item = 16 * kPspGroups;
+        launch(j.rt, k, (j.fb.npix + per_item - 1) / per_item);
     } else {
         arg_mem(k, 0, j.fb.buf);
         arg(k, 1, static_cast<cl_int>(j.fb.is16));
