@@ -122,9 +122,7 @@ void arg_mem(cl_kernel k, cl_uint i, const Buffer &b) {
     check(clSetKernelArg(k, i, sizeof(cl_mem), b.mem ? &b.mem : nullptr), "clSetKernelArg");
 }
 void launch(Runtime &rt, cl_kernel k, int npix) {
-    size_t local = 64;
-    if (getenv("FRINGE_LOCAL"))
-        local = atoi(getenv("FRINGE_LOCAL"));
+    const size_t local = 64;
     const size_t global = (static_cast<size_t>(npix) + local - 1) / local * local;
     check(clEnqueueNDRangeKernel(rt.queue(), k, 1, nullptr, &global, &local, 0, nullptr, nullptr),
           "clEnqueueNDRangeKernel");
