@@ -318,19 +318,27 @@ __constant float psp_coef[3 * PSP_NFRAMES] = {PSP_COEFS};
 #define INV_TWO_PI 0.15915494309189533577f
 
 // The phase of (x, y) in turns, in [0, 1): fast_atan2(y, x) / 2 pi wrapped, the same
-// polynomial with its coefficients in turns. The max with FLT_MIN keeps 0 / 0 at 0.
-__attribute__((always_inline)) inline float16 phase_turns16(float16 y, float16 x) {
+// polynomial with its coefficients in turns. The max with FLT_MIN keeps 0 / 0 at 0. `coarse`
+// (a compile-time constant): a 3-term polynomial, 6e-4 rad (1e-4 turns), for the levels whose
+// phase only picks the next level's order, where 1e-4 of a coarse period moves t by 1e-3 of the
+// tolerance's 0.2 at most.
+__attribute__((always_inline)) inline float16 phase_turns16(float16 y, float16 x, int coarse) {
     const float16 ax = fabs(x), ay = fabs(y);
     const float16 a = fmin(ax, ay) / fmax(fmax(ax, ay), FLT_MIN);
     const float16 s = a * a;
-    float16 r = (((((-0.0117212f * INV_TWO_PI) * s + (0.05265332f * INV_TWO_PI)) * s -
-                   (0.11643287f * INV_TWO_PI)) *
-                      s +
-                  (0.19354346f * INV_TWO_PI)) *
-                     s -
-                 (0.33262347f * INV_TWO_PI)) *
-                    s +
-                (0.99997726f * INV_TWO_PI);
+    float16 r;
+    if (coarse)
+        r = ((0.07937949f * INV_TWO_PI) * s - (0.28873077f * INV_TWO_PI)) * s +
+            (0.99536535f * INV_TWO_PI);
+    else
+        r = (((((-0.0117212f * INV_TWO_PI) * s + (0.05265332f * INV_TWO_PI)) * s -
+               (0.11643287f * INV_TWO_PI)) *
+                  s +
+              (0.19354346f * INV_TWO_PI)) *
+                 s -
+             (0.33262347f * INV_TWO_PI)) *
+                s +
+            (0.99997726f * INV_TWO_PI);
     r *= a;
     r = select(r, 0.25f - r, ay > ax);
     r = select(r, 0.5f - r, x < 0.0f);
@@ -349,7 +357,7 @@ typedef struct {
 __attribute__((always_inline)) inline void psp_level16(psp_state16 *st, int l, float16 s, float16 c,
                                                        float16 a, float top_wrap, float tol,
                                                        const float *ratio2) {
-    const float16 f = phase_turns16(s, c);
+    const float16 f = phase_turns16(s, c, l < PSP_NLEV - 1);
     const float16 m2 = s * s + c * c;
     const float per = psp_period[l];
     if (l == 0) {
@@ -423,18 +431,15 @@ __kernel void psp_fixed16(__global const PSP_T *fr, int npix, __global const flo
         psp_state16 st;
         if (base + 16 <= n) {
             float16 v[PSP_NFRAMES];
-            PSP_TV hi = (PSP_TV)(0);
+            float16 hi = (float16)(0.0f);
 #define PSP_LEVEL(l, terms) terms
 #define PSP_TERM(o, frame)                                                                         \
-    {                                                                                              \
-        const PSP_TV raw = vload16(0, fr + (size_t)(frame)*n + base);                              \
-        hi = max(hi, raw);                                                                         \
-        v[o] = convert_float16(raw);                                                               \
-    }
+    v[o] = convert_float16(vload16(0, fr + (size_t)(frame)*n + base));                             \
+    hi = fmax(hi, v[o]);
             PSP_LEVELS
 #undef PSP_TERM
-            const psp_out16 out = psp_eval16(v, convert_float16(hi) >= full, &st, full, extent,
-                                             top_wrap, tol, shadow, minmod, ratio2);
+            const psp_out16 out =
+                psp_eval16(v, hi >= full, &st, full, extent, top_wrap, tol, shadow, minmod, ratio2);
             // Whole aligned vectors: the outputs start on 64-byte boundaries (page-aligned
             // images) and base is a multiple of 16.
             *(__global float16 *)(coord + base) = out.coord;
