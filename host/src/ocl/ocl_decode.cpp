@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include <sys/mman.h>
+
 namespace fringe::ocl {
 
 using patterns::Axis;
@@ -36,8 +38,21 @@ void make_input(Runtime &rt, Buffer &b, const void *data, size_t bytes) {
                            const_cast<void *>(data), &err);
     check(err, "clCreateBuffer(input)");
 }
+// Fresh output images are first touched by the kernel: one page fault per 4 KiB page costs
+// more than the decoding (a 1920x1200 float image is 2250 pages). Transparent huge pages, where
+// the system offers them on request, make that 2 MiB per fault.
+void advise_huge_pages(cv::Mat &m) {
+#ifdef MADV_HUGEPAGE
+    const size_t bytes = m.total() * m.elemSize();
+    if (bytes >= (size_t(2) << 20))
+        madvise(m.data, bytes, MADV_HUGEPAGE); // advice only: failure changes nothing
+#else
+    (void)m;
+#endif
+}
 void make_output(Runtime &rt, Buffer &b, cv::Mat &m) {
     CV_Assert(m.isContinuous());
+    advise_huge_pages(m);
     cl_int err = CL_SUCCESS;
     b.mem = clCreateBuffer(rt.context(), CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR,
                            m.total() * m.elemSize(), m.data, &err);
