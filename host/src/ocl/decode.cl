@@ -317,7 +317,7 @@ __constant float psp_coef[3 * PSP_NFRAMES] = {PSP_COEFS};
 
 #define INV_TWO_PI 0.15915494309189533577f
 
-// The phase of (x, y) in turns, in [0, 1): fast_atan2(y, x) / 2 pi wrapped, the same
+// The phase of (x, y) in turns, in [0, 1]: fast_atan2(y, x) / 2 pi wrapped, the same
 // polynomial with its coefficients in turns. The max with FLT_MIN keeps 0 / 0 at 0. `coarse`
 // (a compile-time constant): a 3-term polynomial, 6e-4 rad (1e-4 turns), for the levels whose
 // phase only picks the next level's order, where 1e-4 of a coarse period moves t by 1e-3 of the
@@ -342,9 +342,10 @@ __attribute__((always_inline)) inline float16 phase_turns16(float16 y, float16 x
     r *= a;
     r = select(r, 0.25f - r, ay > ax);
     r = select(r, 0.5f - r, x < 0.0f);
-    r = select(r, 1.0f - r, y < 0.0f);
-    // 1 - r rounds to 1 for r below 2^-25.
-    return select(r, (float16)(0.0f), r >= 1.0f);
+    // 1 - r rounds to 1 for r below 2^-25: a phase of exactly one turn, which unwraps like 0
+    // (the order absorbs it; level 0 wraps it down by its period) and is made 0 where the
+    // phase is an output.
+    return select(r, 1.0f - r, y < 0.0f);
 }
 
 // The unwrapping state of 16 pixels after the levels so far.
@@ -446,7 +447,8 @@ __kernel void psp_fixed16(__global const PSP_T *fr, int npix, __global const flo
             *(__global float16 *)(modulation + base) = out.mod;
             *(__global uchar16 *)(reason + base) = convert_uchar16(out.reason);
             if (phase)
-                *(__global float16 *)(phase + base) = st.frac * TWO_PI;
+                *(__global float16 *)(phase + base) =
+                    select(st.frac, (float16)(0.0f), st.frac >= 1.0f) * TWO_PI;
             if (mean)
                 *(__global float16 *)(mean + base) = st.bg;
         } else {
@@ -477,7 +479,7 @@ __kernel void psp_fixed16(__global const PSP_T *fr, int npix, __global const flo
                 modulation[base + j] = m16[j];
                 reason[base + j] = (uchar)r16[j];
                 if (phase)
-                    phase[base + j] = f16[j] * TWO_PI;
+                    phase[base + j] = f16[j] >= 1.0f ? 0.0f : f16[j] * TWO_PI;
                 if (mean)
                     mean[base + j] = b16[j];
             }
