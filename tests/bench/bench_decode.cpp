@@ -1,7 +1,9 @@
 // Decode benchmark: the psp default set (12 frames) on 640x480 and 1920x1200 captures of the
 // standard scene. Milliseconds, best and median of several warm runs, for
 //   - the memory-bandwidth bound: reading the 8-bit frame stack once with every core (threads
-//     started before the clock and released together, so only the reading is timed),
+//     started before the clock and released together, so only the reading is timed), with the
+//     stack left in the caches by the previous run (the bound the ratios use) and flushed from
+//     them before each run (read from memory),
 //   - the OpenCL psp kernel alone (enqueue and finish; buffers and outputs set up beforehand),
 //     with coordinate, modulation and reason only and with the phase and mean too, its ratio to
 //     the bound, the whole ocl::psp() call and the whole decode() on OpenCL,
@@ -112,7 +114,10 @@ std::uint64_t sum_words(const std::uint64_t *p, size_t a, size_t b) {
 // Reads every byte of the stack once with all cores. The helper threads start once and wait
 // (yielding) until released; the calling thread reads its share too. A run's time is from the
 // first share's start to the last share's end: thread start-up and wake-up are not in it.
-Times bandwidth_ms(const io::FrameStack &st, int runs) {
+// `from_dram`: each share is flushed from every cache level (clflush, untimed) before it is
+// read, so the stack comes from memory as a fresh capture would; otherwise the stack stays in
+// the last-level cache between runs where it fits.
+Times bandwidth_ms(const io::FrameStack &st, int runs, bool from_dram) {
     using clock = std::chrono::steady_clock;
     const auto *base = reinterpret_cast<const std::uint64_t *>(st.data());
     const size_t words = st.frame_bytes() * st.frames.size() / 8;
@@ -122,6 +127,13 @@ Times bandwidth_ms(const io::FrameStack &st, int runs) {
     std::atomic<std::uint64_t> sink{0};
     std::vector<clock::time_point> t0(nt), t1(nt);
     auto share = [&](unsigned t) {
+        if (from_dram) {
+            const auto *b = reinterpret_cast<const char *>(base + words * t / nt);
+            const auto *e = reinterpret_cast<const char *>(base + words * (t + 1) / nt);
+            for (const char *q = b; q < e; q += 64)
+                _mm_clflush(q);
+            _mm_mfence();
+        }
         t0[t] = clock::now();
         sink += sum_words(base, words * t / nt, words * (t + 1) / nt);
         t1[t] = clock::now();
@@ -180,7 +192,8 @@ void bench(cv::Size cam, int runs, bool opencl_only) {
 
     const decode::DecodeParams p;
     const double mb = st.frame_bytes() * st.frames.size() / 1e6;
-    const Times bw = bandwidth_ms(st, 4 * runs);
+    const Times bw = bandwidth_ms(st, 4 * runs, false);
+    const Times bw_dram = bandwidth_ms(st, 4 * runs, true);
     // Columns: best wall time, median wall time, least CPU time of the process (all threads).
     auto line = [](const char *what, const Times &t) {
         std::printf("  %-48s best %8.2f ms  median %8.2f ms  cpu %8.2f ms  faults %ld\n", what,
@@ -188,6 +201,8 @@ void bench(cv::Size cam, int runs, bool opencl_only) {
     };
     line("bandwidth bound (read the stack once)", bw);
     std::printf("  %-48s      %8.1f GB/s\n", "  best read rate", mb / bw.best);
+    line("  the same, the stack flushed from the caches", bw_dram);
+    std::printf("  %-48s      %8.1f GB/s\n", "  best read rate", mb / bw_dram.best);
 
     auto ratio = decode::typical_level_ratios(set, patterns::Axis::X, st, p);
     for (auto &v : ratio)
@@ -204,8 +219,10 @@ void bench(cv::Size cam, int runs, bool opencl_only) {
             line(aux ? "OpenCL psp kernel + phase, mean (enqueue+finish)"
                      : "OpenCL psp kernel: coord, mod, reason",
                  k);
-            std::printf("  %-48s      %8.1fx (best / best; cpu / cpu %.1fx)\n",
-                        "  ratio to the bound", k.best / bw.best, k.cpu_best / bw.cpu_best);
+            std::printf("  %-48s      %8.1fx (best / best; cpu / cpu %.1fx; to the flushed "
+                        "stack's %.1fx)\n",
+                        "  ratio to the bound", k.best / bw.best, k.cpu_best / bw.cpu_best,
+                        k.best / bw_dram.best);
         }
         line("ocl::psp() call (set-up, kernel)", times_ms(runs, [&] {
                  ocl::psp(*rt, set, patterns::Axis::X, st, p, ratio, coord, mod, ph, mean, reason,
