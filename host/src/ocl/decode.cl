@@ -311,10 +311,6 @@ __kernel void gray_psp_decode(__global const uchar *fr, int is16, int npix, int4
 __constant float psp_period[PSP_NLEV] = {PSP_PERIODS};
 __constant float psp_coef[3 * PSP_NFRAMES] = {PSP_COEFS};
 
-#define PSP_CAT_(a, b) a##b
-#define PSP_CAT(a, b) PSP_CAT_(a, b)
-#define PSP_TV PSP_CAT(PSP_T, 16)
-
 #define INV_TWO_PI 0.15915494309189533577f
 
 // The phase of (x, y) in turns, in [0, 1]: fast_atan2(y, x) / 2 pi wrapped, the same
@@ -368,8 +364,10 @@ __attribute__((always_inline)) inline void psp_level16(psp_state16 *st, int l, f
     } else {
         const float16 t = st->x * (1.0f / per) - f;
         // Round to nearest, ties to even, for |t| < 2^22: adding 1.5 * 2^23 leaves the
-        // integer in the low mantissa bits (an integer subtraction, which fast-math cannot fold
-        // away as it could (t + c) - c).
+        // integer in the low mantissa bits, taken off by an integer subtraction, which
+        // fast-math cannot fold away as it could (t + c) - c. (PoCL's rint is an emulation of
+        // several instructions. A compiler that moved t's own terms into this addition would
+        // show in tests/host/test_ocl.cpp as whole-period errors.)
         const float16 k = convert_float16(as_int16(t + 12582912.0f) - 0x4B400000);
         st->inconsistent |= (fabs(t - k) > tol) | (m2 < ratio2[l] * st->m2);
         st->x = (k + f) * per;
