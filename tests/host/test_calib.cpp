@@ -448,6 +448,9 @@ void test_outlier_view_rejected(void **) {
     for (auto &q : views[4].projector)
         q.x += 3.0f;
     const auto r = calib::calibrate_views(views, board(), cv::Size(1280, 720));
+    std::fprintf(stderr, "shifted view: used %d, camera RMS %.3f px, projector RMS %.3f px, %s\n",
+                 int(r.views[4].used), r.views[4].camera_rms, r.views[4].projector_rms,
+                 r.views[4].reason.c_str());
     assert_false(r.views[4].used);
     assert_true(r.views[4].reason.find("outlier") != std::string::npos);
     int used = 0;

@@ -37,10 +37,12 @@ struct CalibParams {
     bool estimate_k3 = false; // k3 is poorly observable in a narrow field of view; 0 when false
     bool refine_intrinsics = true; // stereoCalibrate refines both intrinsics with the pose
     // A view whose RMS reprojection error exceeds max(outlier_factor x median, floor) is
-    // rejected and the calibration repeated without it.
+    // rejected and the calibration repeated without it. The floors only matter for very clean
+    // sets (median well under 0.1 px); a projector bumped by 3 px in one view shows as about
+    // 0.6 px there, because the joint fit spreads most of the shift over every view.
     double outlier_factor = 3.0;
-    double outlier_floor_camera_px = 0.5;
-    double outlier_floor_projector_px = 1.0;
+    double outlier_floor_camera_px = 0.25;
+    double outlier_floor_projector_px = 0.25;
 
     static decode::DecodeParams lenient_decode() {
         decode::DecodeParams d;
