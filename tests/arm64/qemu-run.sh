@@ -10,6 +10,9 @@
 #  - PoCL links each compiled kernel with an external `ld`: tests/arm64/pocl-bin/ld, the host's
 #    aarch64 cross linker pointed at the sysroot.
 # PoCL's kernel cache goes to POCL_CACHE_DIR (default build/arm64/pocl-cache).
+# qemu-user cannot start an arm64 child program, so tests that run the CLI (test_decode,
+# test_render_io) get the native one through FRINGE_BIN, as the daemon tests use the native
+# daemon; the arm64 CLI itself is run by compare-decode.sh.
 # FRINGE_QEMU_PLUGIN, when set, is passed to qemu as -plugin (e.g. the instruction counter
 # tests/arm64/insn_count.c, see estimate-pi5.sh).
 set -euo pipefail
@@ -41,5 +44,6 @@ exec qemu-aarch64 "${plugin[@]+"${plugin[@]}"}" -L "$sysroot" \
     -E "LD_LIBRARY_PATH=$sysroot/usr/lib/aarch64-linux-gnu:$sysroot/lib/aarch64-linux-gnu" \
     -E "PATH=$here/pocl-bin:/usr/bin:/bin" \
     -E "FRINGE_ARM64_SYSROOT=$sysroot" \
+    -E "FRINGE_BIN=${FRINGE_BIN:-$repo/build/bin/fringe}" \
     -E "POCL_CACHE_DIR=$cache" \
     "$@"

@@ -477,6 +477,8 @@ int main(int argc, char **argv) {
     const size_t slash = self.find_last_of('/');
     const std::string dir = slash == std::string::npos ? "." : self.substr(0, slash);
     g_tool = dir + "/../../bin/fringe"; // build/tests/host -> build/bin
+    if (const char *b = std::getenv("FRINGE_BIN"))
+        g_tool = b;
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_scene_files_load),
         cmocka_unit_test(test_scene_json_round_trip),
