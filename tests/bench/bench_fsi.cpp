@@ -185,15 +185,26 @@ template <typename F> void in_child(F f) {
 } // namespace
 
 int main(int argc, char **argv) {
-    // Default: every case; FSI_BENCH_QUICK=1: 640x480 only.
+    // Default: every case; FSI_BENCH_QUICK=1: 640x480 only. Arguments filter the cases:
+    // `bench_fsi 640x480 16` runs that decode case only, `bench_fsi cli` the CLI case only,
+    // `bench_fsi 1920x1200` both p of that camera.
     const bool quick = std::getenv("FSI_BENCH_QUICK") != nullptr;
-    (void)argc;
-    (void)argv;
-    in_child([] { cli_case(); });
+    const std::string want_cam = argc > 1 ? argv[1] : "";
+    const int want_p = argc > 2 ? std::atoi(argv[2]) : 0;
+    auto wanted = [&](cv::Size cam, int p) {
+        if (want_cam.empty())
+            return true;
+        return want_cam == std::to_string(cam.width) + "x" + std::to_string(cam.height) &&
+               (want_p == 0 || want_p == p);
+    };
+    if (want_cam.empty() || want_cam == "cli")
+        in_child([] { cli_case(); });
     for (int p : {8, 16, 32})
-        in_child([p] { run_case({640, 480}, p, true); });
+        if (wanted({640, 480}, p))
+            in_child([p] { run_case({640, 480}, p, true); });
     if (!quick)
         for (int p : {8, 16, 32})
-            in_child([p] { run_case({1920, 1200}, p, p <= 16); });
+            if (wanted({1920, 1200}, p))
+                in_child([p] { run_case({1920, 1200}, p, p <= 16); });
     return 0;
 }
