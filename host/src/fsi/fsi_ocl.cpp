@@ -8,6 +8,7 @@
 #include "fsi/decode.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -20,6 +21,19 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr int kMaxKernelCells = 1024; // private arrays of the kernel: grid_w * grid_h <= this
 constexpr size_t kWorkGroup = 8;
+constexpr int kLanes = 8; // pixels per work-item of fsi_transform_vec
+
+// "c0,s0,c1,s1,..": cos and sin of 2 pi k / n, k < n, as a build option (no spaces).
+std::string twiddle_init(int n) {
+    std::string r;
+    char buf[64];
+    for (int k = 0; k < n; ++k) {
+        std::snprintf(buf, sizeof buf, "%s%.9g,%.9g", k ? "," : "", std::cos(2 * kPi * k / n),
+                      std::sin(2 * kPi * k / n));
+        r += buf;
+    }
+    return r;
+}
 
 void check(cl_int err, const char *what) {
     if (err != CL_SUCCESS)
@@ -153,14 +167,19 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     }
     const int npix = static_cast<int>(sp.pixels());
     const bool local = s.method == Method::Local;
-    const std::string opts = "-cl-fast-relaxed-math -DGW=" + std::to_string(s.grid_w) +
-                             " -DGH=" + std::to_string(s.grid_h) +
-                             " -DCOEF_T=" + (sp.bits == 8 ? "short" : "int") +
-                             " -DLOCAL=" + (local ? "1" : "0");
+    const std::string opts =
+        "-cl-fast-relaxed-math -DGW=" + std::to_string(s.grid_w) +
+        " -DGH=" + std::to_string(s.grid_h) + " -DCOEF_T=" + (sp.bits == 8 ? "short" : "int") +
+        " -DLOCAL=" + (local ? "1" : "0") + " -DVW=" + std::to_string(kLanes) +
+        " -DTWX_INIT=" + twiddle_init(s.grid_w) + " -DTWY_INIT=" + twiddle_init(s.grid_h);
     cl_program prog = rt->program(opts);
+    // Power-of-two grids: kLanes pixels per work-item in vector lanes; otherwise one pixel each.
+    const auto pow2 = [](int n) { return n >= 2 && (n & (n - 1)) == 0; };
+    const bool vec = pow2(s.grid_w) && pow2(s.grid_h);
+    const int lanes = vec ? kLanes : 1;
     Kern k;
     cl_int err;
-    k.k = clCreateKernel(prog, "fsi_transform", &err);
+    k.k = clCreateKernel(prog, vec ? "fsi_transform_vec" : "fsi_transform", &err);
     check(err, "clCreateKernel");
 
     // Source table of the Hermitian half: which plane holds Re/Im of H(kx, ky), and the sign of Im.
@@ -175,16 +194,9 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
             src[static_cast<size_t>(cy) * s.grid_w + cx] = {
                 {f.plane_re, f.real_only ? -1 : f.plane_im, -1, 0}};
     }
-    std::vector<cl_float2> twx(static_cast<size_t>(s.grid_w)), twy(static_cast<size_t>(s.grid_h));
-    for (int i = 0; i < s.grid_w; ++i)
-        twx[static_cast<size_t>(i)] = {
-            {float(std::cos(2 * kPi * i / s.grid_w)), float(std::sin(2 * kPi * i / s.grid_w))}};
-    for (int i = 0; i < s.grid_h; ++i)
-        twy[static_cast<size_t>(i)] = {
-            {float(std::cos(2 * kPi * i / s.grid_h)), float(std::sin(2 * kPi * i / s.grid_h))}};
     std::vector<cl_float2> dummy(1, cl_float2{{0, 0}});
 
-    Mem coef, srcb, twxb, twyb, lineb, coarseb, cellsb, outb;
+    Mem coef, srcb, lineb, coarseb, cellsb, outb;
     {
         // The coefficients are the bulk of the memory: use them in place, no device copy.
         const void *host = sp.bits == 8 ? static_cast<const void *>(sp.c16.data())
@@ -195,8 +207,6 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
         check(err, "clCreateBuffer");
     }
     srcb.m = buffer(rt->ctx, src.size() * sizeof(cl_int4), src.data(), true);
-    twxb.m = buffer(rt->ctx, twx.size() * sizeof(cl_float2), twx.data(), true);
-    twyb.m = buffer(rt->ctx, twy.size() * sizeof(cl_float2), twy.data(), true);
     cv::Mat line = geo.line.isContinuous() ? geo.line : geo.line.clone();
     lineb.m = buffer(rt->ctx, line.total() * sizeof(cl_float4), line.data, true);
     if (local) {
@@ -221,8 +231,6 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &coef.m), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_int), &np), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &srcb.m), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &twxb.m), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &twyb.m), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &lineb.m), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &coarseb.m), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &cellsb.m), "clSetKernelArg");
@@ -237,14 +245,17 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &outb.m), "clSetKernelArg");
 
     const int chunks = 16;
-    const int per = (npix + chunks - 1) / chunks;
+    // Chunks of whole vector groups (aligned loads).
+    const int align = lanes * static_cast<int>(kWorkGroup);
+    const int per = ((npix + chunks - 1) / chunks + align - 1) / align * align;
     for (int first = 0; first < npix; first += per) {
         const cl_int f = first;
         check(clSetKernelArg(k.k, first_arg, sizeof(cl_int), &f), "clSetKernelArg");
         // A small work-group keeps the per-item private arrays (a few KiB each) within the
         // CPU device's stack; the global size is rounded up and the kernel skips the tail.
         const size_t n = static_cast<size_t>(std::min(per, npix - first));
-        const size_t lsz = kWorkGroup, gsz = (n + lsz - 1) / lsz * lsz;
+        const size_t items = (n + lanes - 1) / lanes;
+        const size_t lsz = kWorkGroup, gsz = (items + lsz - 1) / lsz * lsz;
         const cl_int e = first + static_cast<cl_int>(n);
         check(clSetKernelArg(k.k, first_arg + 1, sizeof(cl_int), &e), "clSetKernelArg");
         check(clEnqueueNDRangeKernel(rt->queue, k.k, 1, nullptr, &gsz, &lsz, 0, nullptr, nullptr),
