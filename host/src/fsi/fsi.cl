@@ -59,7 +59,10 @@ static void ifft(float2 *a, const int n, __constant const float *tw) {
 // group (the lanes of a cell are consecutive).
 static float cell_value(const float *h, const int stride, int bx, int by, int i, int j, int *ok) {
     int x = bx + i, y = by + j;
-#if LOCAL
+#if LOCAL && POW2
+    x &= GW - 1; // two's complement: the same as the wrap below
+    y &= GH - 1;
+#elif LOCAL
     x = ((x % GW) + GW) % GW;
     y = ((y % GH) + GH) % GH;
 #else
@@ -92,19 +95,28 @@ static void spot_tail(const float *h, const int stride, const int bx, const int 
         }
     const float fl = fcount ? fsum / (float)fcount : 0.0f;
     float sw = 0.0f, sx = 0.0f, sy = 0.0f, direct = 0.0f;
-    for (int j = -win; j <= win; ++j)
-        for (int k = -win; k <= win; ++k) {
-            const float v = cell_value(h, stride, bx, by, k, j, &ok);
-            if (!ok)
-                continue;
-            direct += v - fl;
-            float w = estimator == EST_CENTROID ? v : v - fl;
-            if (w < 0.0f)
-                w = 0.0f;
-            sw += w;
-            sx += w * (float)k;
-            sy += w * (float)j;
-        }
+    if (estimator == EST_PARABOLIC) {
+        for (int j = -win; j <= win; ++j)
+            for (int k = -win; k <= win; ++k) {
+                const float v = cell_value(h, stride, bx, by, k, j, &ok);
+                if (ok)
+                    direct += v - fl;
+            }
+    } else {
+        for (int j = -win; j <= win; ++j)
+            for (int k = -win; k <= win; ++k) {
+                const float v = cell_value(h, stride, bx, by, k, j, &ok);
+                if (!ok)
+                    continue;
+                direct += v - fl;
+                float w = estimator == EST_CENTROID ? v : v - fl;
+                if (w < 0.0f)
+                    w = 0.0f;
+                sw += w;
+                sx += w * (float)k;
+                sy += w * (float)j;
+            }
+    }
     float dx = 0.0f, dy = 0.0f;
     if (estimator == EST_PARABOLIC) {
         int ok2;
@@ -417,10 +429,14 @@ __kernel void fsi_transform_vec(__global const COEF_T *coef, const int npix,
     // The unfolded copy of each folded column and row (separable).
     VF dxl[GW], dyl[GH];
     VI uok[GW], vok[GH];
+    // Range of the column terms over the usable columns, for skipping rows no lane can reach.
+    VF dmin = (VF)(INFINITY), dmax = (VF)(-INFINITY);
     for (int x = 0; x < GW; ++x) {
         const VI U = x + GW * CVT_I(floor((Cx - (float)x) / (float)GW + 0.5f));
         dxl[x] = Lx * (gp.x + gp.z * CVT_F(U) + gp.w);
         uok[x] = (U >= 0) & (U < rcw);
+        dmin = select(dmin, fmin(dmin, dxl[x]), uok[x]);
+        dmax = select(dmax, fmax(dmax, dxl[x]), uok[x]);
     }
     for (int y = 0; y < GH; ++y) {
         const VI V = y + GH * CVT_I(floor((Cy - (float)y) / (float)GH + 0.5f));
@@ -431,6 +447,14 @@ __kernel void fsi_transform_vec(__global const COEF_T *coef, const int npix,
     VF best = (VF)(-INFINITY);
     VI bidx = (VI)(-1);
     for (int y = 0; y < GH; ++y) {
+#if LOCAL
+        // Conservative (margin for rounding): a row is searched when some lane may have a cell
+        // of it in the band; the cell test below is exact.
+        const VF lo = dmin + dyl[y] + Lz, hi = dmax + dyl[y] + Lz;
+        const float m = band + 0.01f * (1.0f + band);
+        if (!any(vok[y] & (lo <= m) & (hi >= -m)))
+            continue;
+#endif
 #pragma unroll 4
         for (int x = 0; x < GW; ++x) {
             const int c = y * GW + x;

@@ -8,6 +8,7 @@
 #include "fsi/decode.hpp"
 
 #include <cmath>
+#include <cstdlib>
 #include <cstdio>
 #include <map>
 #include <memory>
@@ -20,8 +21,8 @@ namespace fringe::fsi {
 namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr int kMaxKernelCells = 1024; // private arrays of the kernel: grid_w * grid_h <= this
-constexpr size_t kWorkGroup = 8;
-constexpr int kLanes = 8; // pixels per work-item of fsi_transform_vec
+const size_t kWorkGroup = getenv("FSI_WG") ? atoi(getenv("FSI_WG")) : 8;
+const int kLanes = getenv("FSI_VW") ? atoi(getenv("FSI_VW")) : 8; // pixels per work-item of fsi_transform_vec
 
 // "c0,s0,c1,s1,..": cos and sin of 2 pi k / n, k < n, as a build option (no spaces).
 std::string twiddle_init(int n) {
