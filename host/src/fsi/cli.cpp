@@ -19,6 +19,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <thread>
 #include <unistd.h>
 
 namespace fringe::fsi {
@@ -279,6 +280,15 @@ int decode_main(int argc, char **argv) {
                             " frames)");
         }
         Accumulator acc(set);
+        // The OpenCL runtime and the kernel build (a few hundred ms) overlap the reading; started
+        // once the first frame gives the bit depth. Joined before the decode and on every exit.
+        struct Joiner {
+            std::thread t;
+            ~Joiner() {
+                if (t.joinable())
+                    t.join();
+            }
+        } prepare;
         const int batch = 16;
         std::vector<cv::Mat> frames(batch);
         for (int first = 0; first < n; first += batch) {
@@ -297,6 +307,16 @@ int decode_main(int argc, char **argv) {
                     }
                 }
             });
+            if (first == 0 && device != decode::Device::CpuRef && errors[0].empty()) {
+                const int bits = frames[0].depth() == CV_16U ? 16 : 8;
+                prepare.t = std::thread([&set, bits] {
+                    try {
+                        prepare_opencl(set, bits);
+                    } catch (const std::exception &) {
+                        // transform_opencl meets the same failure and reports it.
+                    }
+                });
+            }
             for (int k = 0; k < m; ++k) {
                 if (!errors[static_cast<size_t>(k)].empty())
                     throw Error(errors[static_cast<size_t>(k)]);
@@ -310,6 +330,8 @@ int decode_main(int argc, char **argv) {
             bar("reading frames", first + m, n);
         }
         const Spectra sp = acc.finish();
+        if (prepare.t.joinable())
+            prepare.t.join();
         times.add("read+accumulate", sw.elapsed_ms());
 
         FsiResult res = decode(set, sp, calib, prm, device, bar);

@@ -121,6 +121,10 @@ FsiResult decode(const FsiSet &set, const Spectra &sp, const geometry::Calibrati
 bool transform_opencl(const FsiSet &set, const Spectra &sp, const PixelGeometry &geo,
                       const FsiParams &params, std::vector<Spot> &spots, std::string *device,
                       const Progress &progress = nullptr);
+// Starts the OpenCL runtime and builds the kernel for `set` and `bits`-bit frames ahead of
+// transform_opencl (which would otherwise do it first); thread-safe, does nothing when OpenCL is
+// unusable.
+void prepare_opencl(const FsiSet &set, int bits);
 // The C++ reference of the same.
 void transform_reference(const FsiSet &set, const Spectra &sp, const PixelGeometry &geo,
                          const FsiParams &params, std::vector<Spot> &spots,

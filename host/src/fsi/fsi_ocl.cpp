@@ -7,8 +7,8 @@
 #include "core/error.hpp"
 #include "fsi/decode.hpp"
 
+#include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <cstdio>
 #include <map>
 #include <memory>
@@ -21,8 +21,8 @@ namespace fringe::fsi {
 namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr int kMaxKernelCells = 1024; // private arrays of the kernel: grid_w * grid_h <= this
-const size_t kWorkGroup = getenv("FSI_WG") ? atoi(getenv("FSI_WG")) : 8;
-const int kLanes = getenv("FSI_VW") ? atoi(getenv("FSI_VW")) : 8; // pixels per work-item of fsi_transform_vec
+constexpr size_t kWorkGroup = 8;
+constexpr int kLanes = 8; // pixels per work-item of fsi_transform_vec (16 measured no faster)
 
 // "c0,s0,c1,s1,..": cos and sin of 2 pi k / n, k < n, as a build option (no spaces).
 std::string twiddle_init(int n) {
@@ -148,7 +148,29 @@ cl_mem buffer(cl_context ctx, size_t bytes, const void *host, bool read_only) {
     check(err, "clCreateBuffer");
     return m;
 }
+std::string build_options(const FsiSet &s, int bits) {
+    return "-cl-fast-relaxed-math -DGW=" + std::to_string(s.grid_w) +
+           " -DGH=" + std::to_string(s.grid_h) + " -DCOEF_T=" + (bits == 8 ? "short" : "int") +
+           " -DLOCAL=" + (s.method == Method::Local ? "1" : "0") +
+           " -DVW=" + std::to_string(kLanes) + " -DTWX_INIT=" + twiddle_init(s.grid_w) +
+           " -DTWY_INIT=" + twiddle_init(s.grid_h);
+}
+
+// Input buffer over host memory that outlives it (read only, no copy).
+cl_mem host_buffer(cl_context ctx, size_t bytes, const void *host) {
+    cl_int err;
+    cl_mem m = clCreateBuffer(ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes,
+                              const_cast<void *>(host), &err);
+    check(err, "clCreateBuffer");
+    return m;
+}
 } // namespace
+
+void prepare_opencl(const FsiSet &s, int bits) {
+    Runtime *rt = runtime(nullptr);
+    if (rt && s.planes() <= kMaxKernelCells)
+        rt->program(build_options(s, bits));
+}
 
 bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &geo,
                       const FsiParams &prm, std::vector<Spot> &spots, std::string *device,
@@ -168,11 +190,7 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     }
     const int npix = static_cast<int>(sp.pixels());
     const bool local = s.method == Method::Local;
-    const std::string opts =
-        "-cl-fast-relaxed-math -DGW=" + std::to_string(s.grid_w) +
-        " -DGH=" + std::to_string(s.grid_h) + " -DCOEF_T=" + (sp.bits == 8 ? "short" : "int") +
-        " -DLOCAL=" + (local ? "1" : "0") + " -DVW=" + std::to_string(kLanes) +
-        " -DTWX_INIT=" + twiddle_init(s.grid_w) + " -DTWY_INIT=" + twiddle_init(s.grid_h);
+    const std::string opts = build_options(s, sp.bits);
     cl_program prog = rt->program(opts);
     // Power-of-two grids: kLanes pixels per work-item in vector lanes; otherwise one pixel each.
     const auto pow2 = [](int n) { return n >= 2 && (n & (n - 1)) == 0; };
@@ -208,18 +226,25 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
         check(err, "clCreateBuffer");
     }
     srcb.m = buffer(rt->ctx, src.size() * sizeof(cl_int4), src.data(), true);
-    cv::Mat line = geo.line.isContinuous() ? geo.line : geo.line.clone();
-    lineb.m = buffer(rt->ctx, line.total() * sizeof(cl_float4), line.data, true);
+    // Per-pixel inputs and the output in place in host memory (no copies).
+    const cv::Mat line = geo.line.isContinuous() ? geo.line : geo.line.clone();
+    lineb.m = host_buffer(rt->ctx, line.total() * sizeof(cl_float4), line.data);
+    const cv::Mat &g2 = local ? geo.coarse : geo.cells;
+    const cv::Mat c2 = g2.isContinuous() ? g2 : g2.clone();
     if (local) {
-        cv::Mat c = geo.coarse.isContinuous() ? geo.coarse : geo.coarse.clone();
-        coarseb.m = buffer(rt->ctx, c.total() * sizeof(cl_float2), c.data, true);
+        coarseb.m = host_buffer(rt->ctx, c2.total() * sizeof(cl_float2), c2.data);
         cellsb.m = buffer(rt->ctx, sizeof(cl_float2), dummy.data(), true);
     } else {
         coarseb.m = buffer(rt->ctx, sizeof(cl_float2), dummy.data(), true);
-        cv::Mat c = geo.cells.isContinuous() ? geo.cells : geo.cells.clone();
-        cellsb.m = buffer(rt->ctx, c.total() * sizeof(cl_float2), c.data, true);
+        cellsb.m = host_buffer(rt->ctx, c2.total() * sizeof(cl_float2), c2.data);
     }
-    outb.m = buffer(rt->ctx, static_cast<size_t>(npix) * sizeof(cl_float8), nullptr, false);
+    // Zero-filled here: first touches of fresh pages inside the kernel measured slower.
+    const size_t nout = static_cast<size_t>(npix);
+    std::vector<cl_float8> outv(nout);
+    cl_float8 *const out = outv.data();
+    outb.m = clCreateBuffer(rt->ctx, CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR,
+                            nout * sizeof(cl_float8), out, &err);
+    check(err, "clCreateBuffer");
 
     const cl_float4 gp = {
         {float(s.region.x), float(s.region.y), float(s.block), 0.5f * float(s.block - 1)}};
@@ -265,12 +290,17 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
         if (progress)
             progress("transform", first + static_cast<long>(n), npix);
     }
-    std::vector<cl_float8> out(static_cast<size_t>(npix));
-    check(clEnqueueReadBuffer(rt->queue, outb.m, CL_TRUE, 0, out.size() * sizeof(cl_float8),
-                              out.data(), 0, nullptr, nullptr),
-          "clEnqueueReadBuffer");
+    // Mapping makes the kernel's writes visible in `out` (in place on a CPU device).
+    void *mapped = clEnqueueMapBuffer(rt->queue, outb.m, CL_TRUE, CL_MAP_READ, 0,
+                                      nout * sizeof(cl_float8), 0, nullptr, nullptr, &err);
+    check(err, "clEnqueueMapBuffer");
+    if (mapped != out)
+        std::copy_n(static_cast<const cl_float8 *>(mapped), nout, out);
+    check(clEnqueueUnmapMemObject(rt->queue, outb.m, mapped, 0, nullptr, nullptr),
+          "clEnqueueUnmapMemObject");
+    check(clFinish(rt->queue), "clFinish");
     spots.assign(static_cast<size_t>(npix), Spot{});
-    for (size_t i = 0; i < out.size(); ++i) {
+    for (size_t i = 0; i < nout; ++i) {
         const cl_float8 &o = out[i];
         Spot &p = spots[i];
         p.found = o.s[6] > 0.5f;
