@@ -168,8 +168,9 @@ void test_round_trip_conventions(void **) {
 
 // Kernel vs reference on synthetic spectra of spots with tails, for folded and full grids
 // (even and odd sizes).
+// n = 403 is not a multiple of the vector kernel's 8 lanes: the last group is partial.
 void check_kernel(const fsi::FsiSet &s, bool local) {
-    const int n = 400;
+    const int n = 403;
     fsi::Spectra sp;
     sp.size = cv::Size(n, 1);
     sp.bits = 8;
@@ -253,6 +254,11 @@ void test_kernel_vs_reference(void **) {
     check_kernel(fsi::make_fsi_set(100, 80, o, patterns::Compensation{}), true);
     check_kernel(full_set(60, 40, 12, 10, 2), false);
     check_kernel(full_set(60, 40, 9, 7, 1), false);
+    // Power-of-two grids without folding (the vector kernel), square and not.
+    check_kernel(full_set(60, 40, 16, 8, 2), false);
+    check_kernel(full_set(60, 40, 8, 8, 1), false);
+    o.period = 4;
+    check_kernel(fsi::make_fsi_set(100, 80, o, patterns::Compensation{}), true);
 }
 
 void test_bad_sets_and_manifests(void **) {
