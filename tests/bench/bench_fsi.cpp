@@ -88,6 +88,10 @@ void run_case(cv::Size cam, int p, bool reference) {
     }
     const double push_ms = sw.elapsed_ms() - synth;
     const fsi::Spectra sp = acc.finish();
+    // The OpenCL start and kernel build, which the CLI overlaps with the frame reading.
+    sw.reset();
+    fsi::prepare_opencl(set, sp.bits);
+    const double prep_ms = sw.elapsed_ms();
     sw.reset();
     const double c0 = cpu_ms();
     const fsi::FsiResult res = fsi::decode(set, sp, calib, {}, decode::Device::Auto);
@@ -97,9 +101,10 @@ void run_case(cv::Size cam, int p, bool reference) {
         for (int x = 0; x < res.reason.cols; ++x)
             valid += res.reason.at<uchar>(y, x) == decode::kValid;
     std::printf("fsi-local %dx%d p=%2d: %5d patterns (seed's full-resolution FSI: %ld), "
-                "coefficients %.0f MB, accumulate %.0f ms, decode %.0f ms wall / %.0f ms cpu [",
+                "coefficients %.0f MB, accumulate %.0f ms, OpenCL start+build %.0f ms, decode %.0f "
+                "ms wall / %.0f ms cpu [",
                 cam.width, cam.height, p, set.total_frames(), 2L * 1280 * 720, sp.bytes() / 1e6,
-                push_ms, ocl_ms, ocl_cpu);
+                push_ms, prep_ms, ocl_ms, ocl_cpu);
     for (const auto &st : res.times.stages)
         std::printf(" %s %.0f", st.first.c_str(), st.second);
     std::printf(" ] %s, %.1f%% valid", res.device.c_str(), 100.0 * valid / cam.area());
