@@ -17,11 +17,7 @@ Accumulator::Accumulator(const FsiSet &set)
     sp_.planes = set.planes();
 }
 
-namespace {
-// The planes (157 MB at 640x480 p = 16) are zero-filled before the first push: with 4 KiB pages
-// that is ~40 000 page faults (~0.45 s on a loaded 2-core VM), with transparent huge pages
-// ~80. Advice only: without THP nothing changes.
-void advise_huge(void *p, size_t bytes) {
+void advise_huge_pages(void *p, size_t bytes) {
 #if defined(__linux__) && defined(MADV_HUGEPAGE)
     constexpr uintptr_t huge = uintptr_t(2) << 20;
     const uintptr_t a = (reinterpret_cast<uintptr_t>(p) + huge - 1) & ~(huge - 1);
@@ -34,6 +30,7 @@ void advise_huge(void *p, size_t bytes) {
 #endif
 }
 
+namespace {
 template <typename Pix, typename Acc> void add_plane(const cv::Mat &f, Acc *plane, int sign) {
     const int W = f.cols;
     for (int y = 0; y < f.rows; ++y) {
@@ -62,14 +59,16 @@ void Accumulator::push(int idx, const cv::Mat &frame) {
     if (!started_) {
         sp_.size = frame.size();
         sp_.bits = frame.depth() == CV_8U ? 8 : 16;
+        // Zero-filled here: ~40 000 page faults at 640x480 p = 16 with 4 KiB pages (~0.45 s on a
+        // loaded 2-core VM), ~80 with transparent huge pages.
         const size_t n = static_cast<size_t>(sp_.planes) * sp_.pixels();
         if (sp_.bits == 8) {
             sp_.c16.reserve(n);
-            advise_huge(sp_.c16.data(), n * sizeof(int16_t));
+            advise_huge_pages(sp_.c16.data(), n * sizeof(int16_t));
             sp_.c16.assign(n, 0);
         } else {
             sp_.c32.reserve(n);
-            advise_huge(sp_.c32.data(), n * sizeof(int32_t));
+            advise_huge_pages(sp_.c32.data(), n * sizeof(int32_t));
             sp_.c32.assign(n, 0);
         }
         started_ = true;

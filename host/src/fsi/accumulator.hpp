@@ -34,6 +34,11 @@ struct Spectra {
     size_t bytes() const { return c16.size() * 2 + c32.size() * 4; }
 };
 
+// Advises the whole 2 MiB pages inside [p, p + bytes) as transparent huge pages (Linux; a no-op
+// elsewhere or without THP): for large buffers about to be filled, whose page faults would
+// otherwise dominate the fill.
+void advise_huge_pages(void *p, size_t bytes);
+
 class Accumulator {
   public:
     explicit Accumulator(const FsiSet &set);

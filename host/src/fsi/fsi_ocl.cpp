@@ -5,6 +5,7 @@
 #include <CL/cl.h>
 
 #include "core/error.hpp"
+#include "fsi/accumulator.hpp"
 #include "fsi/decode.hpp"
 
 #include <algorithm>
@@ -240,7 +241,10 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     }
     // Zero-filled here: first touches of fresh pages inside the kernel measured slower.
     const size_t nout = static_cast<size_t>(npix);
-    std::vector<cl_float8> outv(nout);
+    std::vector<cl_float8> outv;
+    outv.reserve(nout);
+    advise_huge_pages(outv.data(), nout * sizeof(cl_float8));
+    outv.resize(nout);
     cl_float8 *const out = outv.data();
     outb.m = clCreateBuffer(rt->ctx, CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR,
                             nout * sizeof(cl_float8), out, &err);
@@ -299,7 +303,11 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     check(clEnqueueUnmapMemObject(rt->queue, outb.m, mapped, 0, nullptr, nullptr),
           "clEnqueueUnmapMemObject");
     check(clFinish(rt->queue), "clFinish");
-    spots.assign(static_cast<size_t>(npix), Spot{});
+    spots.clear();
+    spots.shrink_to_fit();
+    spots.reserve(nout);
+    advise_huge_pages(spots.data(), nout * sizeof(Spot));
+    spots.resize(nout);
     for (size_t i = 0; i < nout; ++i) {
         const cl_float8 &o = out[i];
         Spot &p = spots[i];
