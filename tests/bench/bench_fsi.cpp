@@ -13,6 +13,7 @@
 
 #include <opencv2/core.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -173,6 +174,49 @@ void cli_case() {
     std::fflush(stdout);
 }
 
+// transform_opencl alone on synthetic spectra (uniform noise) with an epipolar line through the
+// coarse point of every pixel, so every pixel finds a spot: min of 5 runs after a warm-up call.
+void kernel_case(cv::Size cam, int p) {
+    fsi::FsiOptions o;
+    o.period = p;
+    const fsi::FsiSet set = fsi::make_fsi_set(1280, 720, o, patterns::Compensation{});
+    fsi::Spectra sp;
+    sp.size = cam;
+    sp.bits = 8;
+    sp.planes = set.planes();
+    sp.c16.resize(static_cast<size_t>(sp.planes) * sp.pixels());
+    cv::RNG rng(1);
+    for (auto &v : sp.c16)
+        v = static_cast<int16_t>(rng.uniform(-200, 200));
+    fsi::PixelGeometry geo;
+    geo.line.create(cam, CV_32FC4);
+    geo.coarse.create(cam, CV_32FC2);
+    for (int y = 0; y < cam.height; ++y)
+        for (int x = 0; x < cam.width; ++x) {
+            const float cx = 300.f + 0.5f * float(x % 640), cy = 300.f + 0.2f * float(y % 480);
+            geo.coarse.at<cv::Vec2f>(y, x) = cv::Vec2f(cx, cy);
+            geo.line.at<cv::Vec4f>(y, x) = cv::Vec4f(0.05f, 1.f, -(cy + 0.05f * cx), 1.f);
+        }
+    std::vector<fsi::Spot> spots;
+    std::string dev;
+    fsi::transform_opencl(set, sp, geo, {}, spots, &dev);
+    double wall = 1e30, cpu = 1e30;
+    for (int r = 0; r < 5; ++r) {
+        core::Stopwatch sw;
+        const double c0 = cpu_ms();
+        fsi::transform_opencl(set, sp, geo, {}, spots, &dev);
+        wall = std::min(wall, sw.elapsed_ms());
+        cpu = std::min(cpu, cpu_ms() - c0);
+    }
+    long found = 0;
+    for (const fsi::Spot &q : spots)
+        found += q.found;
+    std::printf("kernel %dx%d p=%2d: transform_opencl min %.0f ms wall / %.0f ms cpu of 5, %.1f%% "
+                "found (%s)\n",
+                cam.width, cam.height, p, wall, cpu, 100.0 * found / cam.area(), dev.c_str());
+    std::fflush(stdout);
+}
+
 template <typename F> void in_child(F f) {
     std::fflush(stdout);
     const pid_t pid = fork();
@@ -192,7 +236,8 @@ template <typename F> void in_child(F f) {
 int main(int argc, char **argv) {
     // Default: every case; FSI_BENCH_QUICK=1: 640x480 only. Arguments filter the cases:
     // `bench_fsi 640x480 16` runs that decode case only, `bench_fsi cli` the CLI case only,
-    // `bench_fsi 1920x1200` both p of that camera.
+    // `bench_fsi 1920x1200` both p of that camera, `bench_fsi kernel` transform_opencl alone on
+    // synthetic spectra (640x480 p = 8, 16, 32 and 1920x1200 p = 16; not in the default run).
     const bool quick = std::getenv("FSI_BENCH_QUICK") != nullptr;
     const std::string want_cam = argc > 1 ? argv[1] : "";
     const int want_p = argc > 2 ? std::atoi(argv[2]) : 0;
@@ -202,6 +247,12 @@ int main(int argc, char **argv) {
         return want_cam == std::to_string(cam.width) + "x" + std::to_string(cam.height) &&
                (want_p == 0 || want_p == p);
     };
+    if (want_cam == "kernel") {
+        for (int p : {8, 16, 32})
+            in_child([p] { kernel_case({640, 480}, p); });
+        in_child([] { kernel_case({1920, 1200}, 16); });
+        return 0;
+    }
     if (want_cam.empty() || want_cam == "cli")
         in_child([] { cli_case(); });
     for (int p : {8, 16, 32})
