@@ -1,10 +1,11 @@
 // Per camera pixel: inverse DFT of the accumulated spectrum (Hermitian half; radix-2 FFTs for
-// power-of-two grids, direct sums otherwise), search of the
-// direct spot in the epipolar band and its subpixel location. The C++ reference is
-// host/src/fsi/decode.cpp (locate, transform_reference); keep the two in step.
-// Build options: -DGW=<grid width> -DGH=<grid height> -DCOEF_T=short|int -DLOCAL=0|1,
-// -DVW=<lanes of fsi_transform_vec> (8 or 16), -DTWX_INIT=c0,s0,c1,s1,.. (cos and sin of
-// 2 pi k / GW, k < GW) and -DTWY_INIT (likewise for GH): the twiddles are compile-time constants.
+// power-of-two grids, direct sums otherwise), search of the direct spot in the epipolar band and
+// its subpixel location. fsi_transform: one pixel per work-item (any grid); fsi_transform_vec:
+// VW pixels per work-item in vector lanes (power-of-two grids, used for them by the host). The C++
+// reference is host/src/fsi/decode.cpp (locate, transform_reference); keep the two in step. Build
+// options: -DGW=<grid width> -DGH=<grid height> -DCOEF_T=short|int -DLOCAL=0|1, -DVW=<lanes of
+// fsi_transform_vec> (8 or 16), -DTWX_INIT=c0,s0,c1,s1,.. (cos and sin of 2 pi k / GW, k < GW) and
+// -DTWY_INIT (likewise for GH): the twiddles are compile-time constants.
 
 #define HALF (GH / 2 + 1)
 #define EST_CENTROID 0

@@ -1,6 +1,7 @@
 // The OpenCL half of the FSI decoder: a small runtime of its own (first GPU or CPU device of the
-// first platform that has one), one program per grid shape and coefficient type, and the
-// chunked launch of fsi_transform with progress.
+// first platform that has one), one program per grid shape and coefficient type (built ahead by
+// prepare_opencl or on first use), and the chunked launch of fsi_transform_vec (power-of-two
+// grids) or fsi_transform with progress.
 #define CL_TARGET_OPENCL_VERSION 120
 #include <CL/cl.h>
 
