@@ -1,13 +1,17 @@
 // The OpenCL half of the FSI decoder: a small runtime of its own (first GPU or CPU device of the
-// first platform that has one), one program per grid shape and coefficient type, and the
-// chunked launch of fsi_transform with progress.
+// first platform that has one), one program per grid shape and coefficient type (built ahead by
+// prepare_opencl or on first use), and the chunked launch of fsi_transform_vec (power-of-two
+// grids) or fsi_transform with progress.
 #define CL_TARGET_OPENCL_VERSION 120
 #include <CL/cl.h>
 
 #include "core/error.hpp"
+#include "fsi/accumulator.hpp"
 #include "fsi/decode.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -20,6 +24,19 @@ namespace {
 constexpr double kPi = 3.14159265358979323846;
 constexpr int kMaxKernelCells = 1024; // private arrays of the kernel: grid_w * grid_h <= this
 constexpr size_t kWorkGroup = 8;
+constexpr int kLanes = 8; // pixels per work-item of fsi_transform_vec (16 measured no faster)
+
+// "c0,s0,c1,s1,..": cos and sin of 2 pi k / n, k < n, as a build option (no spaces).
+std::string twiddle_init(int n) {
+    std::string r;
+    char buf[64];
+    for (int k = 0; k < n; ++k) {
+        std::snprintf(buf, sizeof buf, "%s%.9g,%.9g", k ? "," : "", std::cos(2 * kPi * k / n),
+                      std::sin(2 * kPi * k / n));
+        r += buf;
+    }
+    return r;
+}
 
 void check(cl_int err, const char *what) {
     if (err != CL_SUCCESS)
@@ -133,7 +150,29 @@ cl_mem buffer(cl_context ctx, size_t bytes, const void *host, bool read_only) {
     check(err, "clCreateBuffer");
     return m;
 }
+std::string build_options(const FsiSet &s, int bits) {
+    return "-cl-fast-relaxed-math -DGW=" + std::to_string(s.grid_w) +
+           " -DGH=" + std::to_string(s.grid_h) + " -DCOEF_T=" + (bits == 8 ? "short" : "int") +
+           " -DLOCAL=" + (s.method == Method::Local ? "1" : "0") +
+           " -DVW=" + std::to_string(kLanes) + " -DTWX_INIT=" + twiddle_init(s.grid_w) +
+           " -DTWY_INIT=" + twiddle_init(s.grid_h);
+}
+
+// Input buffer over host memory that outlives it (read only, no copy).
+cl_mem host_buffer(cl_context ctx, size_t bytes, const void *host) {
+    cl_int err;
+    cl_mem m = clCreateBuffer(ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes,
+                              const_cast<void *>(host), &err);
+    check(err, "clCreateBuffer");
+    return m;
+}
 } // namespace
+
+void prepare_opencl(const FsiSet &s, int bits) {
+    Runtime *rt = runtime(nullptr);
+    if (rt && s.planes() <= kMaxKernelCells)
+        rt->program(build_options(s, bits));
+}
 
 bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &geo,
                       const FsiParams &prm, std::vector<Spot> &spots, std::string *device,
@@ -153,14 +192,15 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     }
     const int npix = static_cast<int>(sp.pixels());
     const bool local = s.method == Method::Local;
-    const std::string opts = "-cl-fast-relaxed-math -DGW=" + std::to_string(s.grid_w) +
-                             " -DGH=" + std::to_string(s.grid_h) +
-                             " -DCOEF_T=" + (sp.bits == 8 ? "short" : "int") +
-                             " -DLOCAL=" + (local ? "1" : "0");
+    const std::string opts = build_options(s, sp.bits);
     cl_program prog = rt->program(opts);
+    // Power-of-two grids: kLanes pixels per work-item in vector lanes; otherwise one pixel each.
+    const auto pow2 = [](int n) { return n >= 2 && (n & (n - 1)) == 0; };
+    const bool vec = pow2(s.grid_w) && pow2(s.grid_h);
+    const int lanes = vec ? kLanes : 1;
     Kern k;
     cl_int err;
-    k.k = clCreateKernel(prog, "fsi_transform", &err);
+    k.k = clCreateKernel(prog, vec ? "fsi_transform_vec" : "fsi_transform", &err);
     check(err, "clCreateKernel");
 
     // Source table of the Hermitian half: which plane holds Re/Im of H(kx, ky), and the sign of Im.
@@ -175,16 +215,9 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
             src[static_cast<size_t>(cy) * s.grid_w + cx] = {
                 {f.plane_re, f.real_only ? -1 : f.plane_im, -1, 0}};
     }
-    std::vector<cl_float2> twx(static_cast<size_t>(s.grid_w)), twy(static_cast<size_t>(s.grid_h));
-    for (int i = 0; i < s.grid_w; ++i)
-        twx[static_cast<size_t>(i)] = {
-            {float(std::cos(2 * kPi * i / s.grid_w)), float(std::sin(2 * kPi * i / s.grid_w))}};
-    for (int i = 0; i < s.grid_h; ++i)
-        twy[static_cast<size_t>(i)] = {
-            {float(std::cos(2 * kPi * i / s.grid_h)), float(std::sin(2 * kPi * i / s.grid_h))}};
     std::vector<cl_float2> dummy(1, cl_float2{{0, 0}});
 
-    Mem coef, srcb, twxb, twyb, lineb, coarseb, cellsb, outb;
+    Mem coef, srcb, lineb, coarseb, cellsb, outb;
     {
         // The coefficients are the bulk of the memory: use them in place, no device copy.
         const void *host = sp.bits == 8 ? static_cast<const void *>(sp.c16.data())
@@ -195,20 +228,28 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
         check(err, "clCreateBuffer");
     }
     srcb.m = buffer(rt->ctx, src.size() * sizeof(cl_int4), src.data(), true);
-    twxb.m = buffer(rt->ctx, twx.size() * sizeof(cl_float2), twx.data(), true);
-    twyb.m = buffer(rt->ctx, twy.size() * sizeof(cl_float2), twy.data(), true);
-    cv::Mat line = geo.line.isContinuous() ? geo.line : geo.line.clone();
-    lineb.m = buffer(rt->ctx, line.total() * sizeof(cl_float4), line.data, true);
+    // Per-pixel inputs and the output in place in host memory (no copies).
+    const cv::Mat line = geo.line.isContinuous() ? geo.line : geo.line.clone();
+    lineb.m = host_buffer(rt->ctx, line.total() * sizeof(cl_float4), line.data);
+    const cv::Mat &g2 = local ? geo.coarse : geo.cells;
+    const cv::Mat c2 = g2.isContinuous() ? g2 : g2.clone();
     if (local) {
-        cv::Mat c = geo.coarse.isContinuous() ? geo.coarse : geo.coarse.clone();
-        coarseb.m = buffer(rt->ctx, c.total() * sizeof(cl_float2), c.data, true);
+        coarseb.m = host_buffer(rt->ctx, c2.total() * sizeof(cl_float2), c2.data);
         cellsb.m = buffer(rt->ctx, sizeof(cl_float2), dummy.data(), true);
     } else {
         coarseb.m = buffer(rt->ctx, sizeof(cl_float2), dummy.data(), true);
-        cv::Mat c = geo.cells.isContinuous() ? geo.cells : geo.cells.clone();
-        cellsb.m = buffer(rt->ctx, c.total() * sizeof(cl_float2), c.data, true);
+        cellsb.m = host_buffer(rt->ctx, c2.total() * sizeof(cl_float2), c2.data);
     }
-    outb.m = buffer(rt->ctx, static_cast<size_t>(npix) * sizeof(cl_float8), nullptr, false);
+    // Zero-filled here: first touches of fresh pages inside the kernel measured slower.
+    const size_t nout = static_cast<size_t>(npix);
+    std::vector<cl_float8> outv;
+    outv.reserve(nout);
+    advise_huge_pages(outv.data(), nout * sizeof(cl_float8));
+    outv.resize(nout);
+    cl_float8 *const out = outv.data();
+    outb.m = clCreateBuffer(rt->ctx, CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR,
+                            nout * sizeof(cl_float8), out, &err);
+    check(err, "clCreateBuffer");
 
     const cl_float4 gp = {
         {float(s.region.x), float(s.region.y), float(s.block), 0.5f * float(s.block - 1)}};
@@ -221,8 +262,6 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &coef.m), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_int), &np), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &srcb.m), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &twxb.m), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &twyb.m), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &lineb.m), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &coarseb.m), "clSetKernelArg");
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &cellsb.m), "clSetKernelArg");
@@ -237,14 +276,17 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &outb.m), "clSetKernelArg");
 
     const int chunks = 16;
-    const int per = (npix + chunks - 1) / chunks;
+    // Chunks of whole vector groups (aligned loads).
+    const int align = lanes * static_cast<int>(kWorkGroup);
+    const int per = ((npix + chunks - 1) / chunks + align - 1) / align * align;
     for (int first = 0; first < npix; first += per) {
         const cl_int f = first;
         check(clSetKernelArg(k.k, first_arg, sizeof(cl_int), &f), "clSetKernelArg");
         // A small work-group keeps the per-item private arrays (a few KiB each) within the
         // CPU device's stack; the global size is rounded up and the kernel skips the tail.
         const size_t n = static_cast<size_t>(std::min(per, npix - first));
-        const size_t lsz = kWorkGroup, gsz = (n + lsz - 1) / lsz * lsz;
+        const size_t items = (n + lanes - 1) / lanes;
+        const size_t lsz = kWorkGroup, gsz = (items + lsz - 1) / lsz * lsz;
         const cl_int e = first + static_cast<cl_int>(n);
         check(clSetKernelArg(k.k, first_arg + 1, sizeof(cl_int), &e), "clSetKernelArg");
         check(clEnqueueNDRangeKernel(rt->queue, k.k, 1, nullptr, &gsz, &lsz, 0, nullptr, nullptr),
@@ -253,12 +295,21 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
         if (progress)
             progress("transform", first + static_cast<long>(n), npix);
     }
-    std::vector<cl_float8> out(static_cast<size_t>(npix));
-    check(clEnqueueReadBuffer(rt->queue, outb.m, CL_TRUE, 0, out.size() * sizeof(cl_float8),
-                              out.data(), 0, nullptr, nullptr),
-          "clEnqueueReadBuffer");
-    spots.assign(static_cast<size_t>(npix), Spot{});
-    for (size_t i = 0; i < out.size(); ++i) {
+    // Mapping makes the kernel's writes visible in `out` (in place on a CPU device).
+    void *mapped = clEnqueueMapBuffer(rt->queue, outb.m, CL_TRUE, CL_MAP_READ, 0,
+                                      nout * sizeof(cl_float8), 0, nullptr, nullptr, &err);
+    check(err, "clEnqueueMapBuffer");
+    if (mapped != out)
+        std::copy_n(static_cast<const cl_float8 *>(mapped), nout, out);
+    check(clEnqueueUnmapMemObject(rt->queue, outb.m, mapped, 0, nullptr, nullptr),
+          "clEnqueueUnmapMemObject");
+    check(clFinish(rt->queue), "clFinish");
+    spots.clear();
+    spots.shrink_to_fit();
+    spots.reserve(nout);
+    advise_huge_pages(spots.data(), nout * sizeof(Spot));
+    spots.resize(nout);
+    for (size_t i = 0; i < nout; ++i) {
         const cl_float8 &o = out[i];
         Spot &p = spots[i];
         p.found = o.s[6] > 0.5f;
