@@ -474,6 +474,23 @@ int main(int argc, char **argv) {
             return 1;
         }
     }
+    /* The handlers are in place before the socket exists: whoever sees the socket may signal at
+     * once (a process started in the background of a script inherits SIGINT ignored, and a
+     * signal before sigaction() would be lost). Blocked from here on, the signal stays pending
+     * until the first ppoll(). */
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    sigset_t block;
+    sigemptyset(&block);
+    sigaddset(&block, SIGINT);
+    sigaddset(&block, SIGTERM);
+    sigprocmask(SIG_BLOCK, &block, &wait_mask);
+    sigdelset(&wait_mask, SIGINT);
+    sigdelset(&wait_mask, SIGTERM);
+    signal(SIGPIPE, SIG_IGN);
     if (socket_path && (listen_fd = listen_unix(socket_path)) < 0)
         return 1;
     if (bench_path && (bench_listen_fd = listen_unix(bench_path)) < 0) {
@@ -497,19 +514,6 @@ int main(int argc, char **argv) {
         printf("pty: %s\n", name);
         fflush(stdout);
     }
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = on_signal;
-    sigaction(SIGINT, &sa, NULL);
-    sigaction(SIGTERM, &sa, NULL);
-    sigset_t block;
-    sigemptyset(&block);
-    sigaddset(&block, SIGINT);
-    sigaddset(&block, SIGTERM);
-    sigprocmask(SIG_BLOCK, &block, &wait_mask);
-    sigdelset(&wait_mask, SIGINT);
-    sigdelset(&wait_mask, SIGTERM);
-    signal(SIGPIPE, SIG_IGN);
 
     sim_engine_init(vcd, -1);
     core_init();
