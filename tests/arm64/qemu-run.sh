@@ -13,6 +13,7 @@
 # qemu-user cannot start an arm64 child program, so tests that run the CLI (test_decode,
 # test_render_io) get the native one through FRINGE_BIN, as the daemon tests use the native
 # daemon; the arm64 CLI itself is run by compare-decode.sh.
+# FRINGE_TEST_TIME_SCALE (default 5) stretches the wall-clock budgets of tests that have them.
 # FRINGE_QEMU_PLUGIN, when set, is passed to qemu as -plugin (e.g. the instruction counter
 # tests/arm64/insn_count.c, see estimate-pi5.sh).
 set -euo pipefail
@@ -45,5 +46,6 @@ exec qemu-aarch64 "${plugin[@]+"${plugin[@]}"}" -L "$sysroot" \
     -E "PATH=$here/pocl-bin:/usr/bin:/bin" \
     -E "FRINGE_ARM64_SYSROOT=$sysroot" \
     -E "FRINGE_BIN=${FRINGE_BIN:-$repo/build/bin/fringe}" \
+    -E "FRINGE_TEST_TIME_SCALE=${FRINGE_TEST_TIME_SCALE:-5}" \
     -E "POCL_CACHE_DIR=$cache" \
     "$@"

@@ -98,11 +98,19 @@ bool have_sim() {
     return true;
 }
 
+// Wall-clock budgets scale with FRINGE_TEST_TIME_SCALE (set under emulation, where the sim camera
+// renders tens of times slower); the fault cases keep their order (late frame > timeout).
+int time_scale() {
+    const char *s = std::getenv("FRINGE_TEST_TIME_SCALE");
+    const int v = s ? std::atoi(s) : 1;
+    return v >= 1 && v <= 100 ? v : 1;
+}
+
 ScanRequest small_request(const std::string &name) {
     ScanRequest r;
     r.method = "psp";
     r.exposure_us = 2000;
-    r.frame_timeout_ms = 700;
+    r.frame_timeout_ms = 700 * time_scale();
     r.out_dir = g_dir + "/" + name;
     return r;
 }
@@ -114,7 +122,7 @@ ScanResult scan_with(const BenchFaults &faults, const ScanRequest &req, Scanner 
     static std::unique_ptr<Scanner> last;
     last = std::make_unique<Scanner>(cfg);
     ScanEnv env = last->env();
-    env.reconnect_wait_ms = 3000;
+    env.reconnect_wait_ms = 3000 * time_scale();
     ScanResult r = run_scan(req, env, nullptr, nullptr);
     if (!r.ok)
         std::fprintf(stderr, "scan: %s\n%s\n", r.error.c_str(), r.report.dump(1).c_str());
@@ -174,7 +182,7 @@ void test_faults_recovered(void **) {
     cases.push_back({"dup", f});
     f = {};
     f.late_frame_every = 4;
-    f.late_ms = 1500; // later than the frame timeout: captured again
+    f.late_ms = 1500 * time_scale(); // later than the frame timeout: captured again
     cases.push_back({"late", f});
     f = {};
     f.reset_at_frame = 6;
