@@ -7,6 +7,7 @@
 #include "scan/matcher.hpp"
 #include "scan/scanner.hpp"
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <unistd.h>
