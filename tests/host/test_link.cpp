@@ -202,6 +202,12 @@ void test_events_and_gaps(void **) {
     assert_true(c.next_event(ev, 1000));
     assert_true(ev.kind == DeviceEvent::Kind::Records);
     assert_int_equal(ev.first_index, 7);
+    // The rest of the second run (more batches, SEQ_DONE) may still be on its way: drain it, so
+    // the next event is the log line and nothing of the run.
+    done = false;
+    while (!done && c.next_event(ev, 1000))
+        done = ev.kind == DeviceEvent::Kind::SeqDone;
+    assert_true(done);
     c.clear_events();
     dev.send_log(2, "strobe late");
     assert_true(c.next_event(ev, 1000));
