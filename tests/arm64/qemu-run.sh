@@ -37,6 +37,16 @@ command -v qemu-aarch64 >/dev/null || {
     echo "qemu-run: $1: no such program (run 'make ARCH=arm64 host')" >&2
     exit 2
 }
+# Native programs that emulated tests start get the host's environment back (the PATH below
+# would hand the native PoCL the aarch64 linker).
+native=$repo/build/arm64/native
+mkdir -p "$native"
+for p in fringe fringed; do
+    printf '#!/bin/sh\nexec env -u LD_LIBRARY_PATH -u POCL_CACHE_DIR -u FRINGE_ARM64_SYSROOT PATH=/usr/local/bin:/usr/bin:/bin %s "$@"\n' \
+        "$repo/build/bin/$p" >"$native/$p.tmp"
+    chmod +x "$native/$p.tmp"
+    mv "$native/$p.tmp" "$native/$p"
+done
 cache=${POCL_CACHE_DIR:-$repo/build/arm64/pocl-cache}
 mkdir -p "$cache"
 plugin=()
@@ -45,7 +55,8 @@ exec qemu-aarch64 "${plugin[@]+"${plugin[@]}"}" -L "$sysroot" \
     -E "LD_LIBRARY_PATH=$sysroot/usr/lib/aarch64-linux-gnu:$sysroot/lib/aarch64-linux-gnu" \
     -E "PATH=$here/pocl-bin:/usr/bin:/bin" \
     -E "FRINGE_ARM64_SYSROOT=$sysroot" \
-    -E "FRINGE_BIN=${FRINGE_BIN:-$repo/build/bin/fringe}" \
+    -E "FRINGE_BIN=${FRINGE_BIN:-$native/fringe}" \
+    -E "FRINGE_DAEMON=${FRINGE_DAEMON:-$native/fringed}" \
     -E "FRINGE_TEST_TIME_SCALE=${FRINGE_TEST_TIME_SCALE:-5}" \
     -E "POCL_CACHE_DIR=$cache" \
     "$@"

@@ -11,6 +11,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include <chrono>
+#include <cstdlib>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -37,8 +38,10 @@ namespace fs = std::filesystem;
 namespace {
 
 std::string g_dir;
-const char *kDaemon = "build/bin/fringed";
-const char *kCli = "build/bin/fringe";
+// FRINGE_DAEMON names another fringed (the native one, from an emulated test).
+const char *kDaemon =
+    std::getenv("FRINGE_DAEMON") ? std::getenv("FRINGE_DAEMON") : "build/bin/fringed";
+const char *kCli = std::getenv("FRINGE_BIN") ? std::getenv("FRINGE_BIN") : "build/bin/fringe";
 const char *kSim = "build/bin/fringe-trigger-sim";
 const char *kBoard = "checker:7x5:8";
 constexpr int kCols = 7, kRows = 5;

@@ -6,6 +6,7 @@
 #include "scan/bench.hpp"
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <thread>
 
@@ -31,7 +32,9 @@ namespace fs = std::filesystem;
 namespace {
 
 std::string g_dir;
-const char *kDaemon = "build/bin/fringed";
+// FRINGE_DAEMON names another fringed (the native one, from an emulated test).
+const char *kDaemon =
+    std::getenv("FRINGE_DAEMON") ? std::getenv("FRINGE_DAEMON") : "build/bin/fringed";
 const char *kSim = "build/bin/fringe-trigger-sim";
 
 bool have_binaries() {

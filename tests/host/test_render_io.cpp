@@ -369,7 +369,9 @@ void test_cli(void **) {
     assert_int_equal(f0.cols, 160);
     cv::Mat depth = cv::imread(out + "/truth_depth.tiff", cv::IMREAD_UNCHANGED);
     assert_int_equal(depth.type(), CV_32F);
-    // The same render in process gives the same frames and truth.
+    // The same render in process gives the same frames and truth: exactly with this build's CLI,
+    // within rounding when FRINGE_BIN names another build (the native CLI of an emulated test).
+    const bool same_build = std::getenv("FRINGE_BIN") == nullptr;
     RenderOptions o;
     o.noise_sigma = 0.5;
     o.seed = 3;
@@ -377,11 +379,11 @@ void test_cli(void **) {
     Renderer r(sphere_on_plane(), small, o);
     cv::Mat p1 = cv::imread(pats + "/pat_01.png", cv::IMREAD_UNCHANGED);
     assert_true(cv::norm(r.render(p1, 1), cv::imread(out + "/frame_0001.png", cv::IMREAD_UNCHANGED),
-                         cv::NORM_INF) == 0);
+                         cv::NORM_INF) <= (same_build ? 0 : 2));
     cv::Mat diff = cv::abs(depth - r.truth().depth); // NaN nowhere: the plane fills the view
     double mx;
     cv::minMaxLoc(diff, nullptr, &mx);
-    assert_true(mx == 0);
+    assert_true(mx <= (same_build ? 0 : 1e-3));
     nlohmann::json tj = nlohmann::json::parse(read_text(out + "/truth.json"));
     assert_true(tj["frames"] == 3);
     assert_true(tj["scene"]["objects"].size() == 2);
