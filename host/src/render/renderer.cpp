@@ -22,6 +22,35 @@ double grid_sigma(double sigma, int step) {
     return rest2 > 0 ? std::sqrt(rest2) / step : 0.0;
 }
 
+// reduced[k] = 2^k x 2^k box averages of `image` for 2^k <= max_step (reduced[0] shares
+// `image`); the vector's images are reused when their sizes fit.
+void box_pyramid(const cv::Mat &image, int max_step, std::vector<cv::Mat> &reduced) {
+    reduced.resize(1);
+    reduced[0] = image;
+    for (size_t k = 1; (1 << k) <= max_step; ++k) {
+        reduced.resize(k + 1);
+        cv::resize(reduced[k - 1], reduced[k],
+                   cv::Size(reduced[k - 1].cols / 2, reduced[k - 1].rows / 2), 0, 0,
+                   cv::INTER_AREA); // exact 2 x 2 averages
+    }
+}
+
+// `out` = the blur by `sigma` px on the grid of `step` (a power of two within the pyramid); it
+// shares the pyramid's image where no blur is left to add (read-only then).
+void blur_level(const std::vector<cv::Mat> &reduced, double sigma, int step, cv::Mat &out) {
+    size_t k = 0;
+    while ((1 << k) < step)
+        ++k;
+    for (const cv::Mat &r : reduced) // an `out` that shared a pyramid image gets its own
+        if (!out.empty() && out.datastart == r.datastart)
+            out.release();
+    const double s = grid_sigma(sigma, step);
+    if (s > 0)
+        cv::GaussianBlur(reduced[k], out, cv::Size(0, 0), s, s, cv::BORDER_CONSTANT);
+    else
+        out = reduced[k];
+}
+
 constexpr float kNaNf = std::numeric_limits<float>::quiet_NaN();
 
 // What one ray sees: the surface, its projector coordinate and how it is lit.
@@ -482,34 +511,14 @@ const std::vector<cv::Mat> &Renderer::emitted_levels(const cv::Mat &pattern) con
     }
     cv::copyMakeBorder(lin, padded, pad_, padded_h_ - P.height - pad_, pad_,
                        padded_w_ - P.width - pad_, cv::BORDER_CONSTANT, cv::Scalar(0));
-    // reduced[k]: 2^k x 2^k box averages of the padded image, once per frame.
     const int max_step = *std::max_element(level_step_.begin(), level_step_.end());
-    reduced.resize(1);
-    reduced[0] = padded;
-    for (size_t k = 1; (1 << k) <= max_step; ++k) {
-        reduced.resize(k + 1);
-        cv::resize(reduced[k - 1], reduced[k],
-                   cv::Size(reduced[k - 1].cols / 2, reduced[k - 1].rows / 2), 0, 0,
-                   cv::INTER_AREA);
-    }
+    box_pyramid(padded, max_step, reduced); // once per frame, shared by the levels
     levels.resize(blur_sigmas_.size());
     for (size_t l = 0; l < levels.size(); ++l) {
-        if (l > 0 && !level_used_[l]) {
+        if (l > 0 && !level_used_[l])
             levels[l].release();
-            continue;
-        }
-        const int f = level_step_[l];
-        size_t k = 0;
-        while ((1 << k) < f)
-            ++k;
-        const double s = grid_sigma(blur_sigmas_[l], f);
-        for (const cv::Mat &r : reduced) // a level that shared a source image gets its own
-            if (!levels[l].empty() && levels[l].datastart == r.datastart)
-                levels[l].release();
-        if (s > 0)
-            cv::GaussianBlur(reduced[k], levels[l], cv::Size(0, 0), s, s, cv::BORDER_CONSTANT);
         else
-            levels[l] = reduced[k]; // shared, read-only
+            blur_level(reduced, blur_sigmas_[l], level_step_[l], levels[l]);
     }
     return levels;
 }
@@ -519,20 +528,11 @@ cv::Mat blur_on_grid(const cv::Mat &image, double sigma, int step) {
         image.rows % step)
         throw Error("render: blur_on_grid needs a float image whose sizes the power-of-two step "
                     "divides");
-    cv::Mat reduced = image;
-    for (int f = 1; f < step; f *= 2) { // 2 x 2 box averages: exact for power-of-two steps
-        cv::Mat half;
-        cv::resize(reduced, half, cv::Size(reduced.cols / 2, reduced.rows / 2), 0, 0,
-                   cv::INTER_AREA);
-        reduced = half;
-    }
-    const double s = grid_sigma(sigma, step);
+    std::vector<cv::Mat> reduced;
+    box_pyramid(image, step, reduced);
     cv::Mat out;
-    if (s > 0)
-        cv::GaussianBlur(reduced, out, cv::Size(0, 0), s, s, cv::BORDER_CONSTANT);
-    else
-        out = reduced.clone();
-    return out;
+    blur_level(reduced, sigma, step, out);
+    return out.datastart == image.datastart ? out.clone() : out;
 }
 
 float sample_on_grid(const cv::Mat &grid, int step, float x, float y) {
