@@ -5,6 +5,7 @@
 // adds more and calibrates, and calib-finish reports sane RMS figures and focal length. Also the
 // error replies (bad board spec, bad folder, another board, bad sim scene, unknown field).
 #include "daemon/server.hpp"
+#include "host/programs.hpp"
 #include "render/scene.hpp"
 #include "scan/bench.hpp"
 
@@ -38,10 +39,10 @@ namespace fs = std::filesystem;
 namespace {
 
 std::string g_dir;
-// FRINGE_DAEMON names another fringed (the native one, from an emulated test).
-const char *kDaemon =
-    std::getenv("FRINGE_DAEMON") ? std::getenv("FRINGE_DAEMON") : "build/bin/fringed";
-const char *kCli = std::getenv("FRINGE_BIN") ? std::getenv("FRINGE_BIN") : "build/bin/fringe";
+const std::string g_daemon_path = fringe::test::daemon_path();
+const char *kDaemon = g_daemon_path.c_str();
+const std::string g_cli_path = fringe::test::cli_path();
+const char *kCli = g_cli_path.c_str();
 const char *kSim = "build/bin/fringe-trigger-sim";
 const char *kBoard = "checker:7x5:8";
 constexpr int kCols = 7, kRows = 5;

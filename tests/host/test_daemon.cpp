@@ -3,6 +3,7 @@
 // client that vanishes mid-scan, cancel, a controller reset mid-scan, an unusable camera, SIGTERM
 // during a scan (clean stop, nothing partial left), and restarts (also over a stale socket).
 #include "daemon/server.hpp"
+#include "host/programs.hpp"
 #include "scan/bench.hpp"
 
 #include <chrono>
@@ -32,9 +33,8 @@ namespace fs = std::filesystem;
 namespace {
 
 std::string g_dir;
-// FRINGE_DAEMON names another fringed (the native one, from an emulated test).
-const char *kDaemon =
-    std::getenv("FRINGE_DAEMON") ? std::getenv("FRINGE_DAEMON") : "build/bin/fringed";
+const std::string g_daemon_path = fringe::test::daemon_path();
+const char *kDaemon = g_daemon_path.c_str();
 const char *kSim = "build/bin/fringe-trigger-sim";
 
 bool have_binaries() {

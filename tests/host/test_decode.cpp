@@ -2,6 +2,7 @@
 // OpenCL/C++ agreement of whole scans, the fallback without OpenCL, and every kind of bad input
 // (non-zero status and one line on stderr that names the file).
 #include "core/error.hpp"
+#include "host/programs.hpp"
 #include "io/frames.hpp"
 
 #include <nlohmann/json.hpp>
@@ -270,9 +271,8 @@ void patterns_command_writes_a_set(void **) {
 } // namespace
 
 int main(int, char **argv) {
-    g_bin = (fs::path(argv[0]).parent_path() / ".." / ".." / "bin" / "fringe").string();
-    if (const char *b = std::getenv("FRINGE_BIN"))
-        g_bin = b;
+    g_bin = fringe::test::cli_path(
+        (fs::path(argv[0]).parent_path() / ".." / ".." / "bin" / "fringe").string());
     char tmpl[] = "/tmp/fringe-decode-test-XXXXXX";
     const char *dir = mkdtemp(tmpl);
     if (!dir || !fs::exists(g_bin)) {

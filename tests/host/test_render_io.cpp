@@ -1,6 +1,7 @@
 // The virtual scanner's inputs and front end: scene JSON, PLY meshes, `fringe render`.
 // Run from the repository root (as `make test` does): reads tests/scenes/.
 #include "core/error.hpp"
+#include "host/programs.hpp"
 #include "geometry/calibration.hpp"
 #include "render/renderer.hpp"
 #include "render/scene.hpp"
@@ -478,9 +479,7 @@ int main(int argc, char **argv) {
     std::string self = argv[0];
     const size_t slash = self.find_last_of('/');
     const std::string dir = slash == std::string::npos ? "." : self.substr(0, slash);
-    g_tool = dir + "/../../bin/fringe"; // build/tests/host -> build/bin
-    if (const char *b = std::getenv("FRINGE_BIN"))
-        g_tool = b;
+    g_tool = fringe::test::cli_path(dir + "/../../bin/fringe"); // build/tests/host -> build/bin
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_scene_files_load),
         cmocka_unit_test(test_scene_json_round_trip),
