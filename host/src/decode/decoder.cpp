@@ -1,6 +1,7 @@
 // decode(): dispatch of a pattern set to its method, on OpenCL or the C++ reference.
 #include "decode/decoder.hpp"
 
+#include "core/aligned.hpp"
 #include "core/error.hpp"
 #include "ocl/ocl_decode.hpp"
 
@@ -45,7 +46,6 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
 
     DecodeResult res;
     const cv::Size sz = frames.size();
-    res.reason = cv::Mat(sz, CV_8U, cv::Scalar(kValid));
     bool first = true;
     for (Axis axis : axes_of(set)) {
         cv::Mat coord, mod, phase, mean, reason;
@@ -104,11 +104,15 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
                 break;
         }
         // A pixel is valid only when every coded axis is (the first reason found is kept).
-        for (int y = 0; y < sz.height; ++y) {
-            auto *dst = res.reason.ptr<unsigned char>(y);
-            const auto *src = reason.ptr<unsigned char>(y);
-            for (int x = 0; x < sz.width; ++x)
-                dst[x] = dst[x] == kValid ? src[x] : dst[x];
+        if (first) {
+            res.reason = reason;
+        } else {
+            for (int y = 0; y < sz.height; ++y) {
+                auto *dst = res.reason.ptr<unsigned char>(y);
+                const auto *src = reason.ptr<unsigned char>(y);
+                for (int x = 0; x < sz.width; ++x)
+                    dst[x] = dst[x] == kValid ? src[x] : dst[x];
+            }
         }
         if (axis == Axis::X)
             res.proj_x = coord;
@@ -125,6 +129,7 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
     // part (or a blend of two surfaces) but loses modulation against its neighbours.
     if (p.edge_modulation_ratio > 0 && !res.modulation.empty()) {
         cv::Mat peak;
+        core::create_aligned(peak, sz, CV_32F); // recycled: no fresh pages to fault in
         cv::dilate(res.modulation, peak, cv::Mat::ones(3, 3, CV_8U));
         const float k = static_cast<float>(p.edge_modulation_ratio);
         for (int y = 0; y < sz.height; ++y) {
@@ -145,8 +150,7 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
             const auto *r = res.reason.ptr<unsigned char>(y);
             auto *c = m->ptr<float>(y);
             for (int x = 0; x < sz.width; ++x)
-                if (r[x] != kValid)
-                    c[x] = nan;
+                c[x] = r[x] != kValid ? nan : c[x]; // branch-free: vectorises
         }
     }
     return res;

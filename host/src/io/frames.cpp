@@ -1,6 +1,7 @@
 // Frame loading with checks: every way a capture directory can be wrong gets its own message.
 #include "io/frames.hpp"
 
+#include "core/aligned.hpp"
 #include "core/error.hpp"
 
 #include <opencv2/imgcodecs.hpp>
@@ -22,10 +23,15 @@ void FrameStack::pack() {
         return;
     const size_t each = frame_bytes();
     const size_t stride = each; // frames back to back: the kernels index frame i at i * pixels
+    const size_t bytes = stride * frames.size();
     void *mem = nullptr;
-    if (posix_memalign(&mem, 4096, (stride * frames.size() + 4095) / 4096 * 4096) != 0)
+    try {
+        mem = core::page_alloc(bytes); // page-aligned, recycled from the previous scan
+    } catch (const std::bad_alloc &) {
         throw Error("out of memory packing " + std::to_string(frames.size()) + " frames");
-    storage.reset(static_cast<unsigned char *>(mem), [](unsigned char *q) { std::free(q); });
+    }
+    storage.reset(static_cast<unsigned char *>(mem),
+                  [bytes](unsigned char *q) { core::page_free(q, bytes); });
     for (size_t i = 0; i < frames.size(); ++i) {
         cv::Mat view(frames[i].rows, frames[i].cols, frames[i].type(), storage.get() + i * stride);
         frames[i].copyTo(view);
