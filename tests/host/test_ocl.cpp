@@ -128,6 +128,60 @@ void psp_kernel_matches_reference(void **) {
     }
 }
 
+// Every linear algorithm through the specialised kernel: integer sums (4-step, 8-step's
+// shared weights, ...), float sums (3-step, 7-step, N-step) and mixed ones (Schwider-Hariharan:
+// integer sine, weighted cosine). Frames: the patterns themselves, dimmed, offset and noisy.
+void psp_kernel_every_algorithm(void **) {
+    ocl::Runtime *rt = runtime();
+    if (!rt)
+        skip();
+    const struct {
+        const char *name;
+        int steps;
+    } algs[] = {{"3step-90", 3}, {"3step-120", 3}, {"4step", 4},   {"hariharan5", 5},
+                {"7step", 7},    {"8step", 8},     {"12step", 12}, {"nstep", 6}};
+    for (const auto &a : algs) {
+        patterns::PspOptions o;
+        o.algorithms = {a.name};
+        o.steps = {a.steps};
+        const patterns::PatternSet set = patterns::make_psp(320, 200, o, {});
+        const auto pats = patterns::render_patterns(set);
+        io::FrameStack st;
+        st.bits = 8;
+        cv::RNG rng(7);
+        for (const auto &m : pats) {
+            cv::Mat f, noise(m.size(), CV_32F);
+            m.convertTo(f, CV_32F, 0.7, 30.0);
+            rng.fill(noise, cv::RNG::NORMAL, 0.0, 1.0);
+            f += noise;
+            f.convertTo(f, CV_8U);
+            st.frames.push_back(f);
+        }
+        st.pack();
+        const decode::DecodeParams p;
+        auto ratio = decode::typical_level_ratios(set, Axis::X, st, p);
+        for (auto &v : ratio)
+            v *= static_cast<float>(p.min_modulation_ratio);
+        cv::Mat c1, m1, ph1, a1, r1, c2, m2, ph2, a2, r2;
+        decode::psp_reference(set, Axis::X, st, p, ratio, c1, m1, ph1, a1, r1);
+        ocl::psp(*rt, set, Axis::X, st, p, ratio, c2, m2, ph2, a2, r2, true);
+        compare(c1, r1, c2, r2, (std::string(a.name) + " (specialised)").c_str(), m1, m2);
+        double worst_ph = 0, worst_mean = 0;
+        for (int y = 0; y < ph1.rows; ++y)
+            for (int x = 0; x < ph1.cols; ++x) {
+                double d = std::fabs(ph1.at<float>(y, x) - ph2.at<float>(y, x));
+                d = std::fmin(d, 2 * M_PI - d);
+                worst_ph = std::fmax(worst_ph, d);
+                worst_mean =
+                    std::fmax(worst_mean, std::fabs(a1.at<float>(y, x) - a2.at<float>(y, x)));
+            }
+        std::printf("%s: worst phase difference %.2e rad, worst mean difference %.2e\n", a.name,
+                    worst_ph, worst_mean);
+        assert_true(worst_ph < 1e-4);
+        assert_true(worst_mean < 1e-2);
+    }
+}
+
 void heterodyne_kernel_matches_reference(void **) {
     ocl::Runtime *rt = runtime();
     if (!rt)
@@ -191,6 +245,7 @@ int main() {
     }
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(psp_kernel_matches_reference),
+        cmocka_unit_test(psp_kernel_every_algorithm),
         cmocka_unit_test(heterodyne_kernel_matches_reference),
         cmocka_unit_test(gray_kernels_match_reference),
         cmocka_unit_test(program_binary_is_cached),

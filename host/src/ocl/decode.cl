@@ -301,27 +301,63 @@ __kernel void gray_psp_decode(__global const uchar *fr, int is16, int npix, int4
 #ifdef PSP_NLEV
 // psp_decode for one layout fixed at build time (all levels linear). The build defines the frame
 // type PSP_T, the level count PSP_NLEV, the frames read PSP_NFRAMES, PSP_GROUPS (groups of 16
-// pixels per work-item), the periods PSP_PERIODS, the weights PSP_COEFS (s, c, a per sample, in
-// level order) and PSP_LEVELS: PSP_LEVEL(level, terms) per level, terms being one
-// PSP_TERM(sample, frame) per step. The code is straight-line (no loop to unroll), so the
-// weights fold in and zero weights drop out. Same decisions as psp_decode in cheaper
-// arithmetic: phases in turns (fractions of a cycle), squared modulations for the
-// level-to-level ratio test, one square root (the finest level's modulation, an output),
-// reciprocals of the periods folded.
+// pixels per work-item), the periods PSP_PERIODS, the modulation scales PSP_SCALES, PSP_READS
+// (one PSP_READ(sample, frame) per frame read, samples numbered in level order) and PSP_LEVELS:
+// PSP_LEVEL(level, S, C, A) per level, S, C and A being expressions of the samples (PSP_I(o) the
+// integer sample o, PSP_F(o) the same as a float) for the level's sine and cosine sums and its
+// background, the sums in units of the level's scale (the true sums are scale x S and
+// scale x C). Where every weight of a sum has the same magnitude (4-step, 5-step, ...) the host
+// writes the sums as integer additions of the samples, converted once; otherwise as weighted
+// float sums. The code is straight-line (no loop to unroll), so zero weights drop out. Same
+// decisions as psp_decode in cheaper arithmetic: phases in turns (fractions of a cycle),
+// squared modulations for the level-to-level ratio test, one square root (the finest level's
+// modulation, an output).
 __constant float psp_period[PSP_NLEV] = {PSP_PERIODS};
-__constant float psp_coef[3 * PSP_NFRAMES] = {PSP_COEFS};
+__constant float psp_scale[PSP_NLEV] = {PSP_SCALES};
 
 #define INV_TWO_PI 0.15915494309189533577f
+#define PSP_I(o) vi[o]
+#define PSP_F(o) convert_float16(vi[o])
 
-// The phase of (x, y) in turns, in [0, 1]: fast_atan2(y, x) / 2 pi wrapped, the same
-// polynomial with its coefficients in turns. The max with FLT_MIN keeps 0 / 0 at 0. `coarse`
-// (a compile-time constant): a 3-term polynomial, 6e-4 rad (1e-4 turns), for the levels whose
-// phase only picks the next level's order, where 1e-4 of a coarse period moves t by 1e-3 of the
-// tolerance's 0.2 at most.
+// 1 / x to 2^-14 where the hardware has a reciprocal estimate (AVX-512's vrcp14ps, one
+// instruction instead of an estimate and a Newton step); an ordinary division elsewhere.
+// 2^-14 in the ratio below is at most 3e-5 rad of phase (1e-4 px at a 16 px period).
+__attribute__((always_inline)) inline float16 recip16(float16 x) {
+#if defined(__AVX512F__) && defined(__clang__)
+    return __builtin_ia32_rcp14ps512_mask(x, x, (ushort)0xFFFF);
+#else
+    return 1.0f / x;
+#endif
+}
+
+// Round to nearest, ties to even: one instruction where the compiler has the element-wise
+// builtin (PoCL's rint is an emulation of several).
+__attribute__((always_inline)) inline float16 round16(float16 t) {
+#if defined(__has_builtin)
+#if __has_builtin(__builtin_elementwise_roundeven)
+    return __builtin_elementwise_roundeven(t);
+#else
+    return rint(t);
+#endif
+#else
+    return rint(t);
+#endif
+}
+
+// The phase of (x, y) in turns, modulo 1: a value in [-0.25, 0.75] that differs from
+// fast_atan2(y, x) / 2 pi (wrapped to [0, 1)) by a whole turn at most. The first-quadrant
+// angle of (|x|, |y|) is 1/8 + atan(q) / 2 pi with q = (|y| - |x|) / (|y| + |x|) in [-1, 1]
+// (tan(a - pi/4) = (tan a - 1) / (tan a + 1)), the same odd polynomial as fast_atan2 over the
+// same range, without the octant swap. The quadrant then needs no comparison of magnitudes:
+// the angle is negated where x and y differ in sign and half a turn added where x is negative
+// (by their sign bits, so -0 counts as negative in both). max(|x|, FLT_MIN) keeps 0 / 0 at
+// q = -1, the angle 0. `coarse` (a compile-time constant): a 3-term polynomial, 6e-4 rad (1e-4
+// turns), for the levels whose phase only picks the next level's order, where 1e-4 of a
+// coarse period moves t by 1e-3 of the tolerance's 0.2 at most.
 __attribute__((always_inline)) inline float16 phase_turns16(float16 y, float16 x, int coarse) {
-    const float16 ax = fabs(x), ay = fabs(y);
-    const float16 a = fmin(ax, ay) / fmax(fmax(ax, ay), FLT_MIN);
-    const float16 s = a * a;
+    const float16 ax = fmax(fabs(x), FLT_MIN), ay = fabs(y);
+    const float16 q = (ay - ax) * recip16(ay + ax);
+    const float16 s = q * q;
     float16 r;
     if (coarse)
         r = ((0.07937949f * INV_TWO_PI) * s - (0.28873077f * INV_TWO_PI)) * s +
@@ -335,13 +371,10 @@ __attribute__((always_inline)) inline float16 phase_turns16(float16 y, float16 x
              (0.33262347f * INV_TWO_PI)) *
                 s +
             (0.99997726f * INV_TWO_PI);
-    r *= a;
-    r = select(r, 0.25f - r, ay > ax);
-    r = select(r, 0.5f - r, x < 0.0f);
-    // 1 - r rounds to 1 for r below 2^-25: a phase of exactly one turn, which unwraps like 0
-    // (the order absorbs it; level 0 wraps it down by its period) and is made 0 where the
-    // phase is an output.
-    return select(r, 1.0f - r, y < 0.0f);
+    r = r * q + 0.125f;
+    const int16 sx = as_int16(x), sy = as_int16(y);
+    r = as_float16(as_int16(r) ^ ((sx ^ sy) & (int16)(0x80000000)));
+    return r + as_float16(as_int16((float16)(0.5f)) & (sx >> 31));
 }
 
 // The unwrapping state of 16 pixels after the levels so far.
@@ -350,7 +383,8 @@ typedef struct {
     int16 inconsistent;
 } psp_state16;
 
-// Level l, whose weighted sums are s, c and a, folded into the state.
+// Level l, whose sums are s, c (in units of the level's scale) and a, folded into the state.
+// ratio2[l]: the squared modulation ratio to the previous level, in those units.
 __attribute__((always_inline)) inline void psp_level16(psp_state16 *st, int l, float16 s, float16 c,
                                                        float16 a, float top_wrap, float tol,
                                                        const float *ratio2) {
@@ -358,17 +392,14 @@ __attribute__((always_inline)) inline void psp_level16(psp_state16 *st, int l, f
     const float16 m2 = s * s + c * c;
     const float per = psp_period[l];
     if (l == 0) {
-        const float16 x = f * per;
+        // The one level whose phase is a coordinate by itself: in [0, 1) first.
+        float16 x = select(f, f + 1.0f, f < 0.0f) * per;
         st->x = select(x, x - per, x >= top_wrap);
         st->inconsistent = (int16)(0);
     } else {
+        // f's whole turns (f is the phase modulo 1) go into the order k.
         const float16 t = st->x * (1.0f / per) - f;
-        // Round to nearest, ties to even, for |t| < 2^22: adding 1.5 * 2^23 leaves the
-        // integer in the low mantissa bits, taken off by an integer subtraction, which
-        // fast-math cannot fold away as it could (t + c) - c. (PoCL's rint is an emulation of
-        // several instructions. A compiler that moved t's own terms into this addition would
-        // show in tests/host/test_ocl.cpp as whole-period errors.)
-        const float16 k = convert_float16(as_int16(t + 12582912.0f) - 0x4B400000);
+        const float16 k = round16(t);
         st->inconsistent |= (fabs(t - k) > tol) | (m2 < ratio2[l] * st->m2);
         st->x = (k + f) * per;
     }
@@ -382,94 +413,112 @@ typedef struct {
     int16 reason;
 } psp_out16;
 
-// One group of 16 pixels: v the samples of the PSP_NFRAMES frames the levels read, sat where
-// one of them is at full scale.
-__attribute__((always_inline)) inline psp_out16
-psp_eval16(const float16 *v, int16 sat, psp_state16 *st, float full, float extent, float top_wrap,
-           float tol, float shadow, float minmod, const float *ratio2) {
-#define PSP_TERM(o, frame)                                                                         \
-    s += psp_coef[3 * (o)] * v[o];                                                                 \
-    c += psp_coef[3 * (o) + 1] * v[o];                                                             \
-    a += psp_coef[3 * (o) + 2] * v[o];
-#define PSP_LEVEL(l, terms)                                                                        \
-    {                                                                                              \
-        float16 s = (float16)(0.0f), c = (float16)(0.0f), a = (float16)(0.0f);                     \
-        terms psp_level16(st, l, s, c, a, top_wrap, tol, ratio2);                                  \
-    }
-    PSP_LEVELS
-#undef PSP_LEVEL
-#undef PSP_TERM
+// The outputs of 16 pixels from their state after the last level; sat where a sample is at full
+// scale.
+__attribute__((always_inline)) inline psp_out16 psp_finish16(const psp_state16 *st, int16 sat,
+                                                             float full, float extent, float shadow,
+                                                             float minmod) {
     psp_out16 out;
-    out.mod = sqrt(st->m2);
-    int16 r = (int16)(R_VALID);
+    out.mod = sqrt(st->m2) * psp_scale[PSP_NLEV - 1];
+    // Reasons in increasing priority, each overriding the ones before.
+    int16 r =
+        select((int16)(R_VALID), (int16)(R_OUTSIDE), (st->x < -0.5f) | (st->x > extent - 0.5f));
+    r = select(r, (int16)(R_UNWRAP), st->inconsistent);
     r = select(r, (int16)(R_LOWMOD), out.mod < minmod * full);
     r = select(r, (int16)(R_SHADOW), st->bg + out.mod < shadow * full);
     r = select(r, (int16)(R_SATURATED), sat);
-    r = select(r, (int16)(R_UNWRAP), (r == R_VALID) & st->inconsistent);
-    r = select(r, (int16)(R_OUTSIDE), (r == R_VALID) & ((st->x < -0.5f) | (st->x > extent - 0.5f)));
     out.coord = select((float16)(NAN), st->x, r == R_VALID);
     out.reason = r;
     return out;
 }
 
+// One group of 16 pixels: vi the samples of the PSP_NFRAMES frames the levels read, sat where
+// one of them is at full scale.
+__attribute__((always_inline)) inline psp_out16
+psp_eval16(const int16 *vi, int16 sat, psp_state16 *st, float full, float extent, float top_wrap,
+           float tol, float shadow, float minmod, const float *ratio2) {
+#define PSP_LEVEL(l, S, C, A) psp_level16(st, l, S, C, A, top_wrap, tol, ratio2);
+    PSP_LEVELS
+#undef PSP_LEVEL
+    return psp_finish16(st, sat, full, extent, shadow, minmod);
+}
+
+// The phase output in [0, 2 pi) from a phase in turns modulo 1.
+__attribute__((always_inline)) inline float16 phase_out16(float16 f) {
+    f = select(f, f + 1.0f, f < 0.0f);
+    return select(f, (float16)(0.0f), f >= 1.0f) * TWO_PI;
+}
+
+// Stores the outputs of the whole group at base. PSP_AUX (0 or 1, fixed at build time like the
+// layout): whether the phase and mean are written too. Whole aligned vectors: the outputs start
+// on 64-byte boundaries (page-aligned images) and base is a multiple of 16.
+__attribute__((always_inline)) inline void
+psp_store16(size_t base, const psp_out16 *out, const psp_state16 *st, __global float *coord,
+            __global float *modulation, __global uchar *reason, __global float *phase,
+            __global float *mean) {
+    *(__global float16 *)(coord + base) = out->coord;
+    *(__global float16 *)(modulation + base) = out->mod;
+    *(__global uchar16 *)(reason + base) = convert_uchar16(out->reason);
+#if PSP_AUX
+    *(__global float16 *)(phase + base) = phase_out16(st->frac);
+    *(__global float16 *)(mean + base) = st->bg;
+#else
+    (void)st;
+    (void)phase;
+    (void)mean;
+#endif
+}
+
+// ratio2: per level, the least squared modulation ratio to the previous level in the units of
+// the two levels' scales (negative: any). npix must equal PSP_NPIX, the frame stride.
 __kernel void psp_fixed16(__global const PSP_T *fr, int npix, __global const float *prm,
-                          __global const float *ratio_min, __global float *coord,
+                          __global const float *ratio2_in, __global float *coord,
                           __global float *modulation, __global uchar *reason, __global float *phase,
                           __global float *mean) {
-    const size_t n = (size_t)npix;
+    (void)npix;
+    const size_t n = PSP_NPIX;
     const float full = prm[0], extent = prm[1], top_wrap = prm[2], tol = prm[3];
     const float shadow = prm[5], minmod = prm[6];
-    // mod < ratio * prev_mod as mod^2 < ratio^2 prev_mod^2 (a ratio <= 0 accepts every pixel).
     float ratio2[PSP_NLEV];
     for (int l = 0; l < PSP_NLEV; ++l)
-        ratio2[l] = ratio_min[l] > 0.0f ? ratio_min[l] * ratio_min[l] : -1.0f;
+        ratio2[l] = ratio2_in[l];
+    const int full_i = (int)full;
+    const size_t item = (size_t)get_global_id(0) * PSP_GROUPS * 16;
     for (int g = 0; g < PSP_GROUPS; ++g) {
-        const size_t base = ((size_t)get_global_id(0) * PSP_GROUPS + g) * 16;
+        const size_t base = item + 16 * g;
         if (base >= n)
             return;
         psp_state16 st;
+        int16 vi[PSP_NFRAMES];
         if (base + 16 <= n) {
-            float16 v[PSP_NFRAMES];
-            float16 hi = (float16)(0.0f);
-#define PSP_LEVEL(l, terms) terms
-#define PSP_TERM(o, frame)                                                                         \
-    v[o] = convert_float16(vload16(0, fr + (size_t)(frame)*n + base));                             \
-    hi = fmax(hi, v[o]);
-            PSP_LEVELS
-#undef PSP_TERM
-            const psp_out16 out =
-                psp_eval16(v, hi >= full, &st, full, extent, top_wrap, tol, shadow, minmod, ratio2);
-            // Whole aligned vectors: the outputs start on 64-byte boundaries (page-aligned
-            // images) and base is a multiple of 16.
-            *(__global float16 *)(coord + base) = out.coord;
-            *(__global float16 *)(modulation + base) = out.mod;
-            *(__global uchar16 *)(reason + base) = convert_uchar16(out.reason);
-            if (phase)
-                *(__global float16 *)(phase + base) =
-                    select(st.frac, (float16)(0.0f), st.frac >= 1.0f) * TWO_PI;
-            if (mean)
-                *(__global float16 *)(mean + base) = st.bg;
+            int16 hi = (int16)(0);
+#define PSP_READ(o, frame)                                                                         \
+    vi[o] = convert_int16(vload16(0, fr + (size_t)(frame)*n + base));                              \
+    hi = max(hi, vi[o]);
+            PSP_READS
+#undef PSP_READ
+            const psp_out16 out = psp_eval16(vi, hi >= full_i, &st, full, extent, top_wrap, tol,
+                                             shadow, minmod, ratio2);
+            psp_store16(base, &out, &st, coord, modulation, reason, phase, mean);
         } else {
             // The last, partial group: the same arithmetic on the pixels that exist.
             const int m = (int)(n - base);
-            float16 v[PSP_NFRAMES];
             int16 sat = (int16)(0);
-            float lane[16];
-#define PSP_TERM(o, frame)                                                                         \
+            int lane[16];
+#define PSP_READ(o, frame)                                                                         \
     for (int j = 0; j < 16; ++j)                                                                   \
-        lane[j] = j < m ? (float)fr[(size_t)(frame)*n + base + j] : 0.0f;                          \
-    v[o] = vload16(0, lane);                                                                       \
-    sat |= v[o] >= full;
-            PSP_LEVELS
-#undef PSP_TERM
-#undef PSP_LEVEL
+        lane[j] = j < m ? (int)fr[(size_t)(frame)*n + base + j] : 0;                               \
+    vi[o] = vload16(0, lane);                                                                      \
+    sat |= vi[o] >= full_i;
+            PSP_READS
+#undef PSP_READ
             const psp_out16 out =
-                psp_eval16(v, sat, &st, full, extent, top_wrap, tol, shadow, minmod, ratio2);
+                psp_eval16(vi, sat, &st, full, extent, top_wrap, tol, shadow, minmod, ratio2);
             float c16[16], m16[16], f16[16], b16[16];
             int r16[16];
             vstore16(out.coord, 0, c16);
             vstore16(out.mod, 0, m16);
-            vstore16(st.frac, 0, f16);
+            vstore16(phase_out16(st.frac), 0, f16);
             vstore16(st.bg, 0, b16);
             vstore16(out.reason, 0, r16);
             for (int j = 0; j < m; ++j) {
@@ -477,11 +526,13 @@ __kernel void psp_fixed16(__global const PSP_T *fr, int npix, __global const flo
                 modulation[base + j] = m16[j];
                 reason[base + j] = (uchar)r16[j];
                 if (phase)
-                    phase[base + j] = f16[j] >= 1.0f ? 0.0f : f16[j] * TWO_PI;
+                    phase[base + j] = f16[j];
                 if (mean)
                     mean[base + j] = b16[j];
             }
         }
     }
 }
+#undef PSP_I
+#undef PSP_F
 #endif

@@ -6,6 +6,7 @@
 #include "core/error.hpp"
 #include "decode/phase.hpp"
 
+#include <cmath>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -179,16 +180,86 @@ void sync_outputs(Runtime &rt, PhaseOutputs &o, cv::Mat &coord, cv::Mat &mod, cv
 }
 } // namespace
 
+namespace {
+// Hexadecimal float literal of v: exact, and valid OpenCL C for every finite value.
+std::string hex_float(float v) {
+    std::ostringstream h;
+    h << std::hexfloat << v << "f";
+    return h.str();
+}
+
+// The sums of one linear level as OpenCL C expressions of its samples (psp_fixed16's PSP_LEVEL
+// arguments): s and c in units of `scale`, a as it is. A sum whose non-zero weights share one
+// magnitude w (4-step: +-1/2; Schwider-Hariharan's sine) is w times an integer sum of samples:
+// written as integer additions and one conversion, exact. Otherwise a float sum of weighted
+// samples, zero weights left out. s and c share the scale of c when c is an integer sum
+// (atan2 needs only their ratio; the modulation is scaled once at the end).
+struct LevelSums {
+    std::string s, c, a;
+    float scale = 1.0f;
+};
+// The common magnitude of the non-zero weights, or 0 where they differ (or all are zero).
+float common_weight(const std::vector<float> &w) {
+    float m = 0.0f;
+    for (float v : w)
+        if (v != 0.0f) {
+            if (m != 0.0f && std::fabs(v) != m)
+                return 0.0f;
+            m = std::fabs(v);
+        }
+    return m;
+}
+std::string integer_sum(const std::vector<float> &w, int first) {
+    std::string e;
+    for (size_t k = 0; k < w.size(); ++k)
+        if (w[k] != 0.0f)
+            e += (w[k] > 0 ? (e.empty() ? "" : "+") : "-") + std::string("PSP_I(") +
+                 std::to_string(first + static_cast<int>(k)) + ")";
+    return "convert_float16(" + e + ")";
+}
+std::string float_sum(const std::vector<float> &w, int first, float unit) {
+    std::string e;
+    for (size_t k = 0; k < w.size(); ++k)
+        if (w[k] != 0.0f)
+            e += (e.empty() ? "" : "+") + hex_float(w[k] / unit) + "*PSP_F(" +
+                 std::to_string(first + static_cast<int>(k)) + ")";
+    return e.empty() ? "(float16)(0.0f)" : "(" + e + ")";
+}
+LevelSums level_sums(const LevelTables &t, int level, int steps) {
+    const int first = t.levels[static_cast<size_t>(level)].s[3];
+    std::vector<float> ws, wc, wa;
+    for (int k = 0; k < steps; ++k) {
+        const size_t o = 3 * static_cast<size_t>(first + k);
+        ws.push_back(t.coef[o]);
+        wc.push_back(t.coef[o + 1]);
+        wa.push_back(t.coef[o + 2]);
+    }
+    LevelSums r;
+    const float ms = common_weight(ws), mc = common_weight(wc), ma = common_weight(wa);
+    if (mc != 0.0f) {
+        r.scale = mc;
+        r.c = integer_sum(wc, first);
+        r.s = ms == mc ? integer_sum(ws, first) : float_sum(ws, first, mc);
+    } else {
+        r.c = float_sum(wc, first, 1.0f);
+        r.s = float_sum(ws, first, 1.0f);
+    }
+    r.a = ma != 0.0f ? "(" + integer_sum(wa, first) + "*" + hex_float(ma) + ")"
+                     : float_sum(wa, first, 1.0f);
+    return r;
+}
+} // namespace
+
 // Groups of 16 pixels per work-item of psp_fixed16.
-constexpr int kPspGroups = 4;
+constexpr int kPspGroups = 2;
 
 struct PspJob::Impl {
     Runtime &rt;
     FrameBuffer fb;
-    Buffer blev, bper, bcoef, bprm, bratio;
+    Buffer blev, bper, bcoef, bprm, bratio, bratio2;
     PhaseOutputs o;
     cv::Mat &coord, &modulation, &phase, &mean, &reason;
-    std::vector<float> ratio, prm;
+    std::vector<float> ratio, ratio2, prm;
     LevelTables t;
     cl_kernel k = nullptr;
     bool fixed = false;
@@ -244,24 +315,34 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
     for (const auto *l : lv)
         nframes += l->steps;
     d << "-DPSP_T=" << (j.fb.is16 ? "ushort" : "uchar") << " -DPSP_NLEV=" << lv.size()
-      << " -DPSP_NFRAMES=" << nframes << " -DPSP_GROUPS=" << kPspGroups;
+      << " -DPSP_NFRAMES=" << nframes << " -DPSP_GROUPS=" << kPspGroups
+      << " -DPSP_AUX=" << (aux ? 1 : 0);
+    std::vector<LevelSums> sums;
+    for (size_t i = 0; i < lv.size(); ++i)
+        sums.push_back(level_sums(t, static_cast<int>(i), lv[i]->steps));
     // Hexadecimal float literals: exact, and valid for every value including 0.
-    auto hex = [](float v) {
-        std::ostringstream h;
-        h << std::hexfloat << v << "f";
-        return h.str();
-    };
-    auto period = [&](size_t i) { return hex(t.periods[i]); };
-    auto coef = [&](size_t i) { return hex(t.coef[i]); };
+    auto period = [&](size_t i) { return hex_float(t.periods[i]); };
+    auto scale = [&](size_t i) { return hex_float(sums[i].scale); };
     list("PSP_PERIODS", period, lv.size());
-    list("PSP_COEFS", coef, t.coef.size());
-    d << " -DPSP_LEVELS=";
-    for (size_t i = 0; i < lv.size(); ++i) {
-        d << "PSP_LEVEL(" << i << ",";
+    list("PSP_SCALES", scale, lv.size());
+    d << " -DPSP_READS=";
+    for (size_t i = 0; i < lv.size(); ++i)
         for (int k = 0; k < lv[i]->steps; ++k)
-            d << "PSP_TERM(" << t.levels[i].s[3] + k << "," << lv[i]->first_frame + k << ")";
-        d << ")";
+            d << "PSP_READ(" << t.levels[i].s[3] + k << "," << lv[i]->first_frame + k << ")";
+    d << " -DPSP_LEVELS=";
+    for (size_t i = 0; i < lv.size(); ++i)
+        d << "PSP_LEVEL(" << i << "," << sums[i].s << "," << sums[i].c << "," << sums[i].a << ")";
+    // The frame stride as a constant: every frame's address is one displacement from the pixel's.
+    d << " -DPSP_NPIX=" << j.fb.npix << "u";
+    // mod < ratio * prev_mod as mod^2 < ratio^2 prev_mod^2 (a ratio <= 0 accepts every pixel),
+    // the squares in the units of each level's scale.
+    j.ratio2.assign(lv.size(), -1.0f);
+    for (size_t i = 1; i < lv.size(); ++i) {
+        const double k = static_cast<double>(sums[i - 1].scale) / sums[i].scale;
+        if (ratio_min[i] > 0.0f)
+            j.ratio2[i] = static_cast<float>(double(ratio_min[i]) * ratio_min[i] * k * k);
     }
+    make_input(rt, j.bratio2, j.ratio2.data(), j.ratio2.size() * sizeof(float));
     j.k = rt.specialized_kernel(d.str(), "psp_fixed16");
 }
 
@@ -275,7 +356,7 @@ void PspJob::run() {
         arg_mem(k, 0, j.fb.buf);
         arg(k, 1, static_cast<cl_int>(j.fb.npix));
         arg_mem(k, 2, j.bprm);
-        arg_mem(k, 3, j.bratio);
+        arg_mem(k, 3, j.bratio2);
         arg_mem(k, 4, j.o.coord);
         arg_mem(k, 5, j.o.mod);
         arg_mem(k, 6, j.o.reason);
