@@ -182,6 +182,52 @@ void psp_kernel_every_algorithm(void **) {
     }
 }
 
+// The mixed-pixel pass: the kernel's reasons and coordinates equal the reference's exactly, on
+// sizes whose rows are whole vectors, end in a partial one, or are a single (partial) vector,
+// with one or two coordinate images and with the test off.
+void mixed_pixels_kernel_matches_reference(void **) {
+    ocl::Runtime *rt = runtime();
+    if (!rt)
+        skip();
+    const cv::Size sizes[] = {{64, 48}, {100, 37}, {17, 5}, {16, 16}, {5, 1}, {1, 9}, {33, 2}};
+    cv::RNG rng(3);
+    size_t mixed_seen = 0;
+    for (const cv::Size sz : sizes)
+        for (const float ratio : {0.5f, 0.0f})
+            for (const bool two_axes : {false, true}) {
+                cv::Mat mod(sz, CV_32F), reason(sz, CV_8U), cx(sz, CV_32F), cy;
+                rng.fill(mod, cv::RNG::UNIFORM, 0.0, 100.0);
+                rng.fill(cx, cv::RNG::UNIFORM, 0.0, 1280.0);
+                for (int y = 0; y < sz.height; ++y)
+                    for (int x = 0; x < sz.width; ++x)
+                        reason.at<unsigned char>(y, x) =
+                            rng.uniform(0, 4) == 0 ? decode::kLowModulation : decode::kValid;
+                if (two_axes) {
+                    cy.create(sz, CV_32F);
+                    rng.fill(cy, cv::RNG::UNIFORM, 0.0, 720.0);
+                }
+                cv::Mat r1 = reason.clone(), x1 = cx.clone(), y1 = cy.clone();
+                cv::Mat r2 = reason.clone(), x2 = cx.clone(), y2 = cy.clone();
+                decode::mixed_pixels_reference(mod, ratio, r1, x1, y1);
+                ocl::mixed_pixels(*rt, mod, ratio, r2, x2, y2);
+                assert_int_equal(cv::countNonZero(r1 != r2), 0);
+                for (int y = 0; y < sz.height; ++y)
+                    for (int x = 0; x < sz.width; ++x) {
+                        const bool valid = r1.at<unsigned char>(y, x) == decode::kValid;
+                        mixed_seen += r1.at<unsigned char>(y, x) == decode::kMixedPixel;
+                        for (const auto &pr :
+                             {std::make_pair(&x1, &x2), std::make_pair(&y1, &y2)}) {
+                            if (pr.first->empty())
+                                continue;
+                            const float a = pr.first->at<float>(y, x),
+                                        b = pr.second->at<float>(y, x);
+                            assert_true(valid ? a == b : (std::isnan(a) && std::isnan(b)));
+                        }
+                    }
+            }
+    assert_true(mixed_seen > 100); // the test ran on pixels it changes
+}
+
 void heterodyne_kernel_matches_reference(void **) {
     ocl::Runtime *rt = runtime();
     if (!rt)
@@ -246,6 +292,7 @@ int main() {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(psp_kernel_matches_reference),
         cmocka_unit_test(psp_kernel_every_algorithm),
+        cmocka_unit_test(mixed_pixels_kernel_matches_reference),
         cmocka_unit_test(heterodyne_kernel_matches_reference),
         cmocka_unit_test(gray_kernels_match_reference),
         cmocka_unit_test(program_binary_is_cached),

@@ -61,7 +61,9 @@ LevelCoeffs coeffs_for(const PhaseLevel &l) {
     return c;
 }
 
-LevelEval eval_level(const LevelCoeffs &c, const RowSet &rs, int x, float full) {
+// `with_phase` false: the phase is left at 0 (linear levels; the ratio survey needs only B).
+LevelEval eval_level(const LevelCoeffs &c, const RowSet &rs, int x, float full,
+                     bool with_phase = true) {
     LevelEval e{0, 0, 0, false};
     const int n = c.level->steps, f0 = c.level->first_frame;
     if (c.linear) {
@@ -73,12 +75,14 @@ LevelEval eval_level(const LevelCoeffs &c, const RowSet &rs, int x, float full) 
             co += c.est.c[static_cast<size_t>(k)] * v;
             a += c.est.a[static_cast<size_t>(k)] * v;
         }
-        float ph = std::atan2(s, co);
-        if (ph < 0)
-            ph += kTwoPi;
-        if (ph >= kTwoPi)
-            ph = 0;
-        e.phase = ph;
+        if (with_phase) {
+            float ph = std::atan2(s, co);
+            if (ph < 0)
+                ph += kTwoPi;
+            if (ph >= kTwoPi)
+                ph = 0;
+            e.phase = ph;
+        }
         e.mod = std::sqrt(s * s + co * co);
         e.bg = a;
     } else {
@@ -175,14 +179,15 @@ std::vector<float> typical_level_ratios(const PatternSet &set, Axis axis,
     const float full = static_cast<float>(frames.full_scale());
     std::vector<std::vector<float>> ratios(lv.size());
     RowSet rs;
+    std::vector<LevelEval> e;
     const int step = std::max(1, std::min(sz.width, sz.height) / 64);
     for (int y = step / 2; y < sz.height; y += step) {
         rs.load(frames, y);
         for (int x = step / 2; x < sz.width; x += step) {
-            std::vector<LevelEval> e;
+            e.clear();
             bool ok = true;
             for (const auto &c : lv) {
-                e.push_back(eval_level(c, rs, x, full));
+                e.push_back(eval_level(c, rs, x, full, false));
                 ok &=
                     !e.back().sat && e.back().mod > 4 * static_cast<float>(p.min_modulation) * full;
             }

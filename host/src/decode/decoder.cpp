@@ -126,34 +126,46 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
         }
     }
     // Mixed pixels: a pixel partly in shadow or across a depth edge keeps the phase of its lit
-    // part (or a blend of two surfaces) but loses modulation against its neighbours.
-    if (p.edge_modulation_ratio > 0 && !res.modulation.empty()) {
+    // part (or a blend of two surfaces) but loses modulation against its neighbours. Then the
+    // coordinates of pixels another axis (or this test) rejected are dropped.
+    const float ratio = res.modulation.empty() ? 0.0f : static_cast<float>(p.edge_modulation_ratio);
+    cv::Mat mod = res.modulation;
+    if (mod.empty())
+        mod = cv::Mat::zeros(sz, CV_32F);
+    if (rt)
+        ocl::mixed_pixels(*rt, mod, ratio, res.reason, res.proj_x, res.proj_y);
+    else
+        mixed_pixels_reference(mod, ratio, res.reason, res.proj_x, res.proj_y);
+    return res;
+}
+
+void mixed_pixels_reference(const cv::Mat &modulation, float ratio, cv::Mat &reason,
+                            cv::Mat &proj_x, cv::Mat &proj_y) {
+    const cv::Size sz = reason.size();
+    if (ratio > 0) {
         cv::Mat peak;
         core::create_aligned(peak, sz, CV_32F); // recycled: no fresh pages to fault in
-        cv::dilate(res.modulation, peak, cv::Mat::ones(3, 3, CV_8U));
-        const float k = static_cast<float>(p.edge_modulation_ratio);
+        cv::dilate(modulation, peak, cv::Mat::ones(3, 3, CV_8U));
         for (int y = 0; y < sz.height; ++y) {
-            auto *r = res.reason.ptr<unsigned char>(y);
-            const auto *m = res.modulation.ptr<float>(y);
+            auto *r = reason.ptr<unsigned char>(y);
+            const auto *m = modulation.ptr<float>(y);
             const auto *pk = peak.ptr<float>(y);
             for (int x = 0; x < sz.width; ++x)
-                if (r[x] == kValid && m[x] < k * pk[x])
+                if (r[x] == kValid && m[x] < ratio * pk[x])
                     r[x] = kMixedPixel;
         }
     }
-    // Drop coordinates of pixels another axis (or the edge test) rejected.
     const float nan = std::numeric_limits<float>::quiet_NaN();
-    for (cv::Mat *m : {&res.proj_x, &res.proj_y}) {
+    for (cv::Mat *m : {&proj_x, &proj_y}) {
         if (m->empty())
             continue;
         for (int y = 0; y < sz.height; ++y) {
-            const auto *r = res.reason.ptr<unsigned char>(y);
+            const auto *r = reason.ptr<unsigned char>(y);
             auto *c = m->ptr<float>(y);
             for (int x = 0; x < sz.width; ++x)
-                c[x] = r[x] != kValid ? nan : c[x]; // branch-free: vectorises
+                c[x] = r[x] != kValid ? nan : c[x];
         }
     }
-    return res;
 }
 
 } // namespace fringe::decode

@@ -107,6 +107,13 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
                 const DecodeParams &params, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
                 cv::Mat &mean, cv::Mat &reason);
 
+// The last per-pixel pass of decode(): a valid pixel whose modulation is below `ratio` (> 0;
+// 0 or less: no test) times the largest modulation of its 3x3 neighbourhood (the pixels inside
+// the image) becomes kMixedPixel; then every pixel not valid gets NaN in each non-empty
+// coordinate image. modulation and coordinates CV_32F, reason CV_8U, all of one size.
+void mixed_pixels_reference(const cv::Mat &modulation, float ratio, cv::Mat &reason,
+                            cv::Mat &proj_x, cv::Mat &proj_y);
+
 // Rejects points further than params.outlier_mm from all of their valid 8-neighbours, or (with
 // three or more valid neighbours) from all but one of them, so that isolated pairs go too; sets
 // reason kDepthOutlier and NaN in `points` (CV_32FC3).

@@ -14,7 +14,8 @@ enum {
     R_SATURATED = 3,
     R_UNWRAP = 4,
     R_AMBIGUOUS = 5,
-    R_OUTSIDE = 6
+    R_OUTSIDE = 6,
+    R_MIXED = 10
 };
 
 // atan2 to about 1e-5 rad (a minimax polynomial of atan on [0, 1]): the phase needs no more
@@ -296,6 +297,57 @@ __kernel void gray_psp_decode(__global const uchar *fr, int is16, int npix, int4
     if (mean)
         mean[i] = e.bg;
     reason[i] = r;
+}
+
+// decode::mixed_pixels_reference: a valid pixel whose modulation is below ratio times the
+// largest of its 3x3 neighbourhood inside the image becomes R_MIXED; every pixel not valid gets
+// NaN in the coordinate images there are (cx, cy may be null). One work-item: 16 pixels of a
+// row from x0 = 16 x get_global_id(0); inside the row as whole vectors, the row's first and
+// last vectors pixel by pixel (clamped indices repeat an inside pixel, which leaves the maximum
+// as it is).
+inline void mixed_pixel(__global const float *mod, __global uchar *reason, __global float *cx,
+                        __global float *cy, int width, size_t up, size_t row, size_t dn, int x,
+                        float ratio) {
+    const int xl = max(x - 1, 0), xr = min(x + 1, width - 1);
+    const float m = mod[row + x];
+    float pk = fmax(fmax(mod[up + xl], mod[up + x]), mod[up + xr]);
+    pk = fmax(pk, fmax(fmax(mod[row + xl], m), mod[row + xr]));
+    pk = fmax(pk, fmax(fmax(mod[dn + xl], mod[dn + x]), mod[dn + xr]));
+    uchar r = reason[row + x];
+    r = (r == R_VALID && ratio > 0.0f && m < ratio * pk) ? (uchar)R_MIXED : r;
+    reason[row + x] = r;
+    if (cx)
+        cx[row + x] = r != R_VALID ? NAN : cx[row + x];
+    if (cy)
+        cy[row + x] = r != R_VALID ? NAN : cy[row + x];
+}
+
+__attribute__((always_inline)) inline float16 max3_16(__global const float *p) {
+    return fmax(fmax(vload16(0, p - 1), vload16(0, p)), vload16(0, p + 1));
+}
+
+__kernel void mixed_pixels(__global const float *mod, __global uchar *reason, __global float *cx,
+                           __global float *cy, int width, int height, float ratio) {
+    const int x0 = (int)get_global_id(0) * 16, y = (int)get_global_id(1);
+    if (x0 >= width)
+        return;
+    const size_t row = (size_t)y * width, up = (size_t)max(y - 1, 0) * width,
+                 dn = (size_t)min(y + 1, height - 1) * width;
+    if (x0 == 0 || x0 + 16 >= width) {
+        for (int x = x0; x < min(x0 + 16, width); ++x)
+            mixed_pixel(mod, reason, cx, cy, width, up, row, dn, x, ratio);
+        return;
+    }
+    const size_t i = row + (size_t)x0;
+    const float16 m = vload16(0, mod + i);
+    const float16 pk = fmax(fmax(max3_16(mod + up + x0), max3_16(mod + i)), max3_16(mod + dn + x0));
+    int16 r = convert_int16(vload16(0, reason + i));
+    r = select(r, (int16)(R_MIXED), (r == R_VALID) & (m < ratio * pk) & (int16)(-(ratio > 0.0f)));
+    vstore16(convert_uchar16(r), 0, reason + i);
+    if (cx)
+        vstore16(select(vload16(0, cx + i), (float16)(NAN), r != R_VALID), 0, cx + i);
+    if (cy)
+        vstore16(select(vload16(0, cy + i), (float16)(NAN), r != R_VALID), 0, cy + i);
 }
 
 #ifdef PSP_NLEV

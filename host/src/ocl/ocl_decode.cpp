@@ -523,4 +523,44 @@ void gray_psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStac
     check(clFinish(rt.queue()), "clFinish");
 }
 
+void mixed_pixels(Runtime &rt, const cv::Mat &modulation, float ratio, cv::Mat &reason,
+                  cv::Mat &proj_x, cv::Mat &proj_y) {
+    const cv::Size sz = reason.size();
+    CV_Assert(modulation.type() == CV_32F && reason.type() == CV_8U && modulation.size() == sz &&
+              modulation.isContinuous() && reason.isContinuous());
+    for (const cv::Mat *c : {&proj_x, &proj_y})
+        CV_Assert(c->empty() || (c->type() == CV_32F && c->size() == sz && c->isContinuous()));
+    Buffer bmod, breason, bx, by;
+    make_input(rt, bmod, modulation.data, modulation.total() * sizeof(float));
+    auto in_out = [&](Buffer &b, cv::Mat &m) {
+        cl_int err = CL_SUCCESS;
+        b.mem = clCreateBuffer(rt.context(), CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR,
+                               m.total() * m.elemSize(), m.data, &err);
+        check(err, "clCreateBuffer(in/out)");
+    };
+    in_out(breason, reason);
+    if (!proj_x.empty())
+        in_out(bx, proj_x);
+    if (!proj_y.empty())
+        in_out(by, proj_y);
+    cl_kernel k = rt.kernel("mixed_pixels");
+    arg_mem(k, 0, bmod);
+    arg_mem(k, 1, breason);
+    arg_mem(k, 2, bx);
+    arg_mem(k, 3, by);
+    arg(k, 4, static_cast<cl_int>(sz.width));
+    arg(k, 5, static_cast<cl_int>(sz.height));
+    arg(k, 6, static_cast<cl_float>(ratio));
+    // 16 pixels of a row per work-item.
+    const size_t local[2] = {16, 1};
+    const size_t global[2] = {(static_cast<size_t>(sz.width) + 255) / 256 * 16,
+                              static_cast<size_t>(sz.height)};
+    check(clEnqueueNDRangeKernel(rt.queue(), k, 2, nullptr, global, local, 0, nullptr, nullptr),
+          "clEnqueueNDRangeKernel(mixed_pixels)");
+    sync_output(rt, breason, reason);
+    sync_output(rt, bx, proj_x);
+    sync_output(rt, by, proj_y);
+    check(clFinish(rt.queue()), "clFinish");
+}
+
 } // namespace fringe::ocl

@@ -45,4 +45,9 @@ void gray_psp(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
               const io::FrameStack &frames, const decode::DecodeParams &p, cv::Mat &coord,
               cv::Mat &modulation, cv::Mat &phase, cv::Mat &mean, cv::Mat &reason);
 
+// decode::mixed_pixels_reference on the device: the same arguments and results (continuous
+// images; empty coordinate images are left alone).
+void mixed_pixels(Runtime &rt, const cv::Mat &modulation, float ratio, cv::Mat &reason,
+                  cv::Mat &proj_x, cv::Mat &proj_y);
+
 } // namespace fringe::ocl
