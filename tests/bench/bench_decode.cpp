@@ -230,6 +230,48 @@ void bench(cv::Size cam, int runs, bool opencl_only) {
              }));
         line("decode() on OpenCL (+ ratios, mixed-pixel test)",
              times_ms(runs, [&] { decode::decode(set, st, p, decode::Device::OpenCL); }));
+        // The ratios again with every measurement interleaved: this VM's memory bandwidth, its
+        // share of the last-level cache and its clock drift by tens of percent within a
+        // minute, so each round measures the bound (in the caches: the best of 12 reads after
+        // a warm-up; flushed: the median of 5), the kernel (median of 5) and decode() (median
+        // of 3) back to back, and the ratios are taken within the round.
+        {
+            ocl::PspJob job(*rt, set, patterns::Axis::X, st, p, ratio, coord, mod, ph, mean, reason,
+                            false);
+            std::vector<double> rk, rkd, rd, rdd, tb, tbd, tk, td;
+            const int rounds = 3 * runs;
+            for (int i = 0; i < rounds; ++i) {
+                const double b = bandwidth_ms(st, 12, false).best;
+                const double bd = bandwidth_ms(st, 5, true).median;
+                const double k = times_ms(5, [&] { job.run(); }).median;
+                const double d =
+                    times_ms(3, [&] { decode::decode(set, st, p, decode::Device::OpenCL); }).median;
+                tb.push_back(b);
+                tbd.push_back(bd);
+                tk.push_back(k);
+                td.push_back(d);
+                rk.push_back(k / b);
+                rkd.push_back(k / bd);
+                rd.push_back(d / b);
+                rdd.push_back(d / bd);
+            }
+            auto show = [](const char *what, std::vector<double> v) {
+                std::sort(v.begin(), v.end());
+                std::printf("  %-48s median %6.1fx  (%.1fx to %.1fx)\n", what, v[v.size() / 2],
+                            v.front(), v.back());
+            };
+            auto med = [](std::vector<double> v) {
+                std::sort(v.begin(), v.end());
+                return v[v.size() / 2];
+            };
+            std::printf("  interleaved, %d rounds: medians bound %.2f ms, flushed %.2f ms, kernel "
+                        "%.2f ms, decode() %.2f ms; ratios within each round:\n",
+                        rounds, med(tb), med(tbd), med(tk), med(td));
+            show("  psp kernel / bound (stack in cache)", rk);
+            show("  psp kernel / bound (stack flushed)", rkd);
+            show("  decode() / bound (stack in cache)", rd);
+            show("  decode() / bound (stack flushed)", rdd);
+        }
     } else {
         std::printf("  OpenCL: unavailable (%s)\n", why.c_str());
     }

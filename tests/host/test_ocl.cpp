@@ -14,6 +14,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include <setjmp.h>
 #include <stdarg.h>
@@ -138,12 +139,22 @@ void psp_kernel_every_algorithm(void **) {
     const struct {
         const char *name;
         int steps;
-    } algs[] = {{"3step-90", 3}, {"3step-120", 3}, {"4step", 4},   {"hariharan5", 5},
-                {"7step", 7},    {"8step", 8},     {"12step", 12}, {"nstep", 6}};
+        std::vector<double> periods; // empty: the default set
+    } algs[] = {{"3step-90", 3, {}},
+                {"3step-120", 3, {}},
+                {"4step", 4, {}},
+                {"hariharan5", 5, {}},
+                {"7step", 7, {}},
+                {"8step", 8, {}},
+                {"12step", 12, {}},
+                {"nstep", 6, {}},
+                // A coarsest period far wider than the projector: the kernel's general wrap.
+                {"4step", 4, {1000, 90, 16}}};
     for (const auto &a : algs) {
         patterns::PspOptions o;
         o.algorithms = {a.name};
         o.steps = {a.steps};
+        o.periods = a.periods;
         const patterns::PatternSet set = patterns::make_psp(320, 200, o, {});
         const auto pats = patterns::render_patterns(set);
         io::FrameStack st;

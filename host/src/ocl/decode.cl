@@ -329,7 +329,7 @@ __attribute__((always_inline)) inline float16 max3_16(__global const float *p) {
 __kernel void mixed_pixels(__global const float *mod, __global uchar *reason, __global float *cx,
                            __global float *cy, int width, int height, float ratio) {
     const int x0 = (int)get_global_id(0) * 16, y = (int)get_global_id(1);
-    if (x0 >= width)
+    if (x0 >= width || y >= height)
         return;
     const size_t row = (size_t)y * width, up = (size_t)max(y - 1, 0) * width,
                  dn = (size_t)min(y + 1, height - 1) * width;
@@ -444,9 +444,18 @@ __attribute__((always_inline)) inline void psp_level16(psp_state16 *st, int l, f
     const float16 m2 = s * s + c * c;
     const float per = psp_period[l];
     if (l == 0) {
-        // The one level whose phase is a coordinate by itself: in [0, 1) first.
-        float16 x = select(f, f + 1.0f, f < 0.0f) * per;
+        // The one level whose phase is a coordinate by itself: the phase in [0, 1) times the
+        // period, wrapped down by a period at top_wrap and above.
+#if PSP_WRAP_ONCE
+        // 0.75 period <= top_wrap < 1 period (the build checked): f in [0, 0.75] never
+        // wraps, and f in [-0.25, 0) is the phase less one turn, which is already the wrapped
+        // coordinate unless it lies below top_wrap less a period.
+        const float16 x = f * per;
+        st->x = select(x, x + per, x < top_wrap - per);
+#else
+        const float16 x = select(f, f + 1.0f, f < 0.0f) * per;
         st->x = select(x, x - per, x >= top_wrap);
+#endif
         st->inconsistent = (int16)(0);
     } else {
         // f's whole turns (f is the phase modulo 1) go into the order k.

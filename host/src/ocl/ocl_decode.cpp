@@ -316,7 +316,8 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
         nframes += l->steps;
     d << "-DPSP_T=" << (j.fb.is16 ? "ushort" : "uchar") << " -DPSP_NLEV=" << lv.size()
       << " -DPSP_NFRAMES=" << nframes << " -DPSP_GROUPS=" << kPspGroups
-      << " -DPSP_AUX=" << (aux ? 1 : 0);
+      << " -DPSP_AUX=" << (aux ? 1 : 0)
+      << " -DPSP_WRAP_ONCE=" << (j.prm[2] >= 0.75f * p0 && j.prm[2] < p0 ? 1 : 0);
     std::vector<LevelSums> sums;
     for (size_t i = 0; i < lv.size(); ++i)
         sums.push_back(level_sums(t, static_cast<int>(i), lv[i]->steps));
