@@ -29,7 +29,7 @@ struct Recycler {
     std::mutex mu;
     std::deque<Block> kept;
     size_t kept_bytes = 0;
-    size_t limit = size_t(512) << 20;
+    size_t limit = size_t(256) << 20;
     size_t min_block = size_t(1) << 20;
     unsigned long hits = 0, misses = 0;
 

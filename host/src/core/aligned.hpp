@@ -28,7 +28,8 @@ void *page_alloc(size_t bytes);
 void page_free(void *p, size_t bytes);
 
 // What the recycler keeps: blocks below `min_block` bytes go straight back to the system, and
-// at most `limit` bytes are kept (0 keeps nothing). The defaults are 1 MiB and 512 MiB.
+// at most `limit` bytes are kept (0 keeps nothing). The defaults are 1 MiB and 256 MiB: a
+// 1920x1200 scan asks for about 70 MB of such blocks (frames and the decoder's images).
 void set_page_cache_limits(size_t limit, size_t min_block = size_t(1) << 20);
 struct PageCacheStats {
     size_t kept_bytes = 0, kept_blocks = 0;
