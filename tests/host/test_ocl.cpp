@@ -80,6 +80,24 @@ void compare(const cv::Mat &ref_coord, const cv::Mat &ref_reason, const cv::Mat 
                  worst, worst_mod, differ);
 }
 
+// The phase within 1e-4 rad of the reference (modulo 2 pi) and the mean within `mean_tol`.
+void compare_phase_mean(const cv::Mat &ref_phase, const cv::Mat &ref_mean, const cv::Mat &cl_phase,
+                        const cv::Mat &cl_mean, const char *what, double mean_tol) {
+    double worst_ph = 0, worst_mean = 0;
+    for (int y = 0; y < ref_phase.rows; ++y)
+        for (int x = 0; x < ref_phase.cols; ++x) {
+            double d = std::fabs(ref_phase.at<float>(y, x) - cl_phase.at<float>(y, x));
+            d = std::fmin(d, 2 * M_PI - d);
+            worst_ph = std::fmax(worst_ph, d);
+            worst_mean = std::fmax(worst_mean,
+                                   std::fabs(ref_mean.at<float>(y, x) - cl_mean.at<float>(y, x)));
+        }
+    std::printf("%s: worst phase difference %.2e rad, worst mean difference %.2e\n", what, worst_ph,
+                worst_mean);
+    assert_true(worst_ph < 1e-4);
+    assert_true(worst_mean < mean_tol);
+}
+
 void psp_kernel_matches_reference(void **) {
     ocl::Runtime *rt = runtime();
     if (!rt)
@@ -104,19 +122,7 @@ void psp_kernel_matches_reference(void **) {
         cv::Mat c4, m4, ph4, a4, r4;
         ocl::psp(*rt, f.set, Axis::X, f.frames, p, ratio, c4, m4, ph4, a4, r4, true);
         compare(c1, r1, c4, r4, (std::string(name) + " (specialised, with phase)").c_str(), m1, m4);
-        double worst_ph = 0, worst_mean = 0;
-        for (int y = 0; y < ph1.rows; ++y)
-            for (int x = 0; x < ph1.cols; ++x) {
-                double d = std::fabs(ph1.at<float>(y, x) - ph4.at<float>(y, x));
-                d = std::fmin(d, 2 * M_PI - d);
-                worst_ph = std::fmax(worst_ph, d);
-                worst_mean =
-                    std::fmax(worst_mean, std::fabs(a1.at<float>(y, x) - a4.at<float>(y, x)));
-            }
-        std::printf("%s: worst phase difference %.2e rad, worst mean difference %.2e\n", name,
-                    worst_ph, worst_mean);
-        assert_true(worst_ph < 1e-4);
-        assert_true(worst_mean < 1e-2 * (f.frames.bits == 16 ? 257 : 1));
+        compare_phase_mean(ph1, a1, ph4, a4, name, 1e-2 * (f.frames.bits == 16 ? 257 : 1));
         // An odd size: the last work-item holds fewer than 16 pixels.
         io::FrameStack odd;
         odd.bits = f.frames.bits;
@@ -177,19 +183,7 @@ void psp_kernel_every_algorithm(void **) {
         decode::psp_reference(set, Axis::X, st, p, ratio, c1, m1, ph1, a1, r1);
         ocl::psp(*rt, set, Axis::X, st, p, ratio, c2, m2, ph2, a2, r2, true);
         compare(c1, r1, c2, r2, (std::string(a.name) + " (specialised)").c_str(), m1, m2);
-        double worst_ph = 0, worst_mean = 0;
-        for (int y = 0; y < ph1.rows; ++y)
-            for (int x = 0; x < ph1.cols; ++x) {
-                double d = std::fabs(ph1.at<float>(y, x) - ph2.at<float>(y, x));
-                d = std::fmin(d, 2 * M_PI - d);
-                worst_ph = std::fmax(worst_ph, d);
-                worst_mean =
-                    std::fmax(worst_mean, std::fabs(a1.at<float>(y, x) - a2.at<float>(y, x)));
-            }
-        std::printf("%s: worst phase difference %.2e rad, worst mean difference %.2e\n", a.name,
-                    worst_ph, worst_mean);
-        assert_true(worst_ph < 1e-4);
-        assert_true(worst_mean < 1e-2);
+        compare_phase_mean(ph1, a1, ph2, a2, a.name, 1e-2);
     }
 }
 
