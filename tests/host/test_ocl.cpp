@@ -135,9 +135,10 @@ void psp_kernel_matches_reference(void **) {
     }
 }
 
-// Every linear algorithm through the specialised kernel: integer sums (4-step, 8-step's
-// shared weights, ...), float sums (3-step, 7-step, N-step) and mixed ones (Schwider-Hariharan:
-// integer sine, weighted cosine). Frames: the patterns themselves, dimmed, offset and noisy.
+// Every linear algorithm through the specialised kernel: integer sums (4-step), float sums
+// (3-step-120, 7-, 8-, 12-step, 6-frame N-step) and mixed ones (Schwider-Hariharan: integer
+// sine, weighted cosine; 3-step-90: the other way round). Frames: the patterns themselves, dimmed,
+// offset and noisy.
 void psp_kernel_every_algorithm(void **) {
     ocl::Runtime *rt = runtime();
     if (!rt)

@@ -358,7 +358,7 @@ __kernel void mixed_pixels(__global const float *mod, __global uchar *reason, __
 // PSP_LEVEL(level, S, C, A) per level, S, C and A being expressions of the samples (PSP_I(o) the
 // integer sample o, PSP_F(o) the same as a float) for the level's sine and cosine sums and its
 // background, the sums in units of the level's scale (the true sums are scale x S and
-// scale x C). Where every weight of a sum has the same magnitude (4-step, 5-step, ...) the host
+// scale x C). Where every weight of a sum has the same magnitude (4-step; the 5-step sine) the host
 // writes the sums as integer additions of the samples, converted once; otherwise as weighted
 // float sums. The code is straight-line (no loop to unroll), so zero weights drop out. Same
 // decisions as psp_decode in cheaper arithmetic: phases in turns (fractions of a cycle),

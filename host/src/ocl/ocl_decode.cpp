@@ -178,9 +178,7 @@ void sync_outputs(Runtime &rt, PhaseOutputs &o, cv::Mat &coord, cv::Mat &mod, cv
     sync_output(rt, o.phase, phase);
     sync_output(rt, o.mean, mean);
 }
-} // namespace
 
-namespace {
 // Hexadecimal float literal of v: exact, and valid OpenCL C for every finite value.
 std::string hex_float(float v) {
     std::ostringstream h;
@@ -190,10 +188,10 @@ std::string hex_float(float v) {
 
 // The sums of one linear level as OpenCL C expressions of its samples (psp_fixed16's PSP_LEVEL
 // arguments): s and c in units of `scale`, a as it is. A sum whose non-zero weights share one
-// magnitude w (4-step: +-1/2; Schwider-Hariharan's sine) is w times an integer sum of samples:
-// written as integer additions and one conversion, exact. Otherwise a float sum of weighted
-// samples, zero weights left out. s and c share the scale of c when c is an integer sum
-// (atan2 needs only their ratio; the modulation is scaled once at the end).
+// magnitude w (4-step: +-1/2; Schwider-Hariharan's sine, the 3-step-90 cosine) is w times an
+// integer sum of samples: written as integer additions and one conversion, exact. Otherwise a float
+// sum of weighted samples, zero weights left out. s and c share the scale of c when c is an integer
+// sum (atan2 needs only their ratio; the modulation is scaled once at the end).
 struct LevelSums {
     std::string s, c, a;
     float scale = 1.0f;
