@@ -118,6 +118,7 @@ void proto_decoder_reset(proto_decoder_t *d) {
 
 static proto_rx_t finish_frame(proto_decoder_t *d) {
     size_t n = 0;
+    d->header_valid = false;
     proto_status_t st = proto_cobs_decode(d->buf, d->fill, d->buf, d->cap, &n);
     d->fill = 0;
     if (st != PROTO_OK) {
@@ -133,13 +134,20 @@ static proto_rx_t finish_frame(proto_decoder_t *d) {
         d->crc_errors++;
         return PROTO_RX_CRC_ERROR;
     }
+    /* From here the CRC vouches for the header: every later error names the frame's seq. */
     proto_header_read(d->buf, &d->header);
+    d->header_valid = true;
     d->frame_len = n;
     if (d->header.version != PROTO_VERSION) {
         d->bad_version++;
         return PROTO_RX_VERSION;
     }
     size_t have = n - PROTO_HEADER_SIZE - PROTO_CRC_SIZE;
+    /* The protocol's limit, whatever the buffer holds: the length field and the bytes. */
+    if (d->header.length > PROTO_MAX_PAYLOAD || have > PROTO_MAX_PAYLOAD) {
+        d->too_big++;
+        return PROTO_RX_TOO_BIG;
+    }
     if (have < d->header.length) {
         d->truncated++;
         return PROTO_RX_TRUNCATED;
@@ -162,6 +170,7 @@ proto_rx_t proto_decoder_push(proto_decoder_t *d, uint8_t byte) {
     }
     if (d->overflow) {
         d->overflow = false;
+        d->header_valid = false;
         d->fill = 0;
         d->too_big++;
         return PROTO_RX_TOO_BIG;
@@ -173,6 +182,10 @@ proto_rx_t proto_decoder_push(proto_decoder_t *d, uint8_t byte) {
 
 const proto_header_t *proto_decoder_header(const proto_decoder_t *d) {
     return &d->header;
+}
+
+bool proto_decoder_header_valid(const proto_decoder_t *d) {
+    return d->header_valid;
 }
 
 const uint8_t *proto_decoder_payload(const proto_decoder_t *d) {

@@ -10,8 +10,10 @@
 _Static_assert(PROTO_HEADER_SIZE == 8, "header size");
 _Static_assert(PROTO_RESULT_SIZE == 4, "result size");
 _Static_assert(PROTO_HELLO_SIZE == 2, "hello size");
-_Static_assert(PROTO_INFO_SIZE == 4 + 4 + 4 + PROTO_BOARD_LEN + PROTO_UID_LEN + 4 + 4 + 4 + 4 + 8,
-               "info size");
+_Static_assert(PROTO_INFO_SIZE_1_0 ==
+                   4 + 4 + 4 + PROTO_BOARD_LEN + PROTO_UID_LEN + 4 + 4 + 4 + 4 + 8,
+               "info size (1.0)");
+_Static_assert(PROTO_INFO_SIZE == PROTO_INFO_SIZE_1_0 + 4, "info size");
 _Static_assert(PROTO_PONG_SIZE == 4 + 4 + 8, "pong size");
 _Static_assert(PROTO_SEQ_BEGIN_SIZE == 2 + 1 + 1 + 4 + 4 + 4, "seq begin size");
 _Static_assert(PROTO_STEP_SIZE == 2 + 2 + 4 + 4, "step size");
@@ -26,62 +28,196 @@ _Static_assert(PROTO_SEQ_DONE_SIZE == 2 + 2 + 4 + 4 + 4, "done size");
 _Static_assert(PROTO_CONFIG_SIZE == 2 + 2 + 6 * 4 + 2 + 2, "config size");
 _Static_assert(PROTO_MAX_ENCODED_FRAME <= 1100, "encoded frame bound");
 
+/* ---- the message list ---- */
+static const proto_msg_info_t msg_table[] = {
+#define X_REQ(name, code, layout, size, elem, max_elems, response)                                 \
+    {code, #name,     PROTO_DIR_REQUEST, PROTO_LAYOUT_##layout, size,                              \
+     elem, max_elems, response,          proto_check_##name},
+#define X_DEV(name, code, layout, size, elem, max_elems, response)                                 \
+    {code, #name,     PROTO_DIR_DEVICE, PROTO_LAYOUT_##layout, size,                               \
+     elem, max_elems, response,         proto_check_##name},
+    PROTO_REQUESTS(X_REQ) PROTO_DEVICE_MESSAGES(X_DEV)
+#undef X_REQ
+#undef X_DEV
+};
+#define MSG_COUNT (sizeof msg_table / sizeof msg_table[0])
+
+/* Every code at most PROTO_MSG_MAX, and one of them equal to it. */
+#define X_MAX(name, code, layout, size, elem, max_elems, response)                                 \
+    _Static_assert((code) >= 1 && (code) <= PROTO_MSG_MAX, #name " outside 1..PROTO_MSG_MAX");
+PROTO_MESSAGES(X_MAX)
+#undef X_MAX
+
+const proto_msg_info_t *proto_msg_info(uint8_t type) {
+    for (size_t i = 0; i < MSG_COUNT; i++)
+        if (msg_table[i].type == type)
+            return &msg_table[i];
+    return NULL;
+}
+
+const proto_msg_info_t *proto_msg_table(size_t *count) {
+    *count = MSG_COUNT;
+    return msg_table;
+}
+
+proto_status_t proto_msg_check(uint8_t type, const uint8_t *p, size_t len, uint16_t *detail) {
+    const proto_msg_info_t *m = proto_msg_info(type);
+    *detail = 0;
+    if (m == NULL)
+        return PROTO_ERR_UNKNOWN_TYPE;
+    return m->check(p, len, detail);
+}
+
 bool proto_type_is_request(uint8_t type) {
-    switch (type) {
-        case PROTO_MSG_HELLO:
-        case PROTO_MSG_PING:
-        case PROTO_MSG_SEQ_BEGIN:
-        case PROTO_MSG_SEQ_CHUNK:
-        case PROTO_MSG_SEQ_COMMIT:
-        case PROTO_MSG_START:
-        case PROTO_MSG_STOP:
-        case PROTO_MSG_STATUS:
-        case PROTO_MSG_CONFIG_SET:
-        case PROTO_MSG_CONFIG_GET:
-        case PROTO_MSG_REBOOT_BOOT:
-            return true;
-        default:
-            return false;
-    }
+    const proto_msg_info_t *m = proto_msg_info(type);
+    return m != NULL && m->dir == PROTO_DIR_REQUEST;
 }
 
 const char *proto_type_str(uint8_t type) {
-    switch (type) {
-        case PROTO_MSG_HELLO:
-            return "HELLO";
-        case PROTO_MSG_PING:
-            return "PING";
-        case PROTO_MSG_SEQ_BEGIN:
-            return "SEQ_BEGIN";
-        case PROTO_MSG_SEQ_CHUNK:
-            return "SEQ_CHUNK";
-        case PROTO_MSG_SEQ_COMMIT:
-            return "SEQ_COMMIT";
-        case PROTO_MSG_START:
-            return "START";
-        case PROTO_MSG_STOP:
-            return "STOP";
-        case PROTO_MSG_STATUS:
-            return "STATUS";
-        case PROTO_MSG_EVENT:
-            return "EVENT";
-        case PROTO_MSG_EVENT_LOSS:
-            return "EVENT_LOSS";
-        case PROTO_MSG_LOG:
-            return "LOG";
-        case PROTO_MSG_ERROR:
-            return "ERROR";
-        case PROTO_MSG_CONFIG_SET:
-            return "CONFIG_SET";
-        case PROTO_MSG_CONFIG_GET:
-            return "CONFIG_GET";
-        case PROTO_MSG_REBOOT_BOOT:
-            return "REBOOT_BOOT";
-        case PROTO_MSG_SEQ_DONE:
-            return "SEQ_DONE";
-        default:
-            return "?";
+    const proto_msg_info_t *m = proto_msg_info(type);
+    return m ? m->name : "?";
+}
+
+/* ---- payload checks: each returns the first failing field with its byte offset ---- */
+#define FAIL_AT(st, off)                                                                           \
+    do {                                                                                           \
+        *detail = (uint16_t)(off);                                                                 \
+        return (st);                                                                               \
+    } while (0)
+/* A fixed-size payload (or an array's header): shorter fails, longer is a later revision. */
+#define NEED_AT_LEAST(n)                                                                           \
+    do {                                                                                           \
+        *detail = 0;                                                                               \
+        if ((p == NULL && len > 0) || len < (n))                                                   \
+            FAIL_AT(PROTO_ERR_LENGTH, (n));                                                        \
+    } while (0)
+
+/* Count at `count_off` (u16) in 1..max_elems, and the payload exactly header + count * elem. */
+static proto_status_t check_array(const uint8_t *p, size_t len, size_t header, size_t count_off,
+                                  size_t elem, size_t max_elems, uint16_t *detail,
+                                  uint16_t *count) {
+    NEED_AT_LEAST(header);
+    uint16_t n = rd_u16(p + count_off);
+    if (n == 0 || n > max_elems)
+        FAIL_AT(PROTO_ERR_FIELD, count_off);
+    size_t need = header + (size_t)n * elem;
+    if (len != need)
+        FAIL_AT(PROTO_ERR_LENGTH, need);
+    *count = n;
+    return PROTO_OK;
+}
+
+proto_status_t proto_check_HELLO(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_HELLO_SIZE);
+    if (rd_u16(p) < 64u)
+        FAIL_AT(PROTO_ERR_FIELD, 0); /* host_max_payload */
+    return PROTO_OK;
+}
+proto_status_t proto_check_PING(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_PING_SIZE);
+    return PROTO_OK;
+}
+proto_status_t proto_check_SEQ_BEGIN(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_SEQ_BEGIN_SIZE);
+    /* step_count's domain (1..max_steps) is the device's: SEQ_EMPTY / SEQ_TOO_LONG. */
+    if (p[2] > PROTO_MODE_SLAVE)
+        FAIL_AT(PROTO_ERR_MODE, 2);
+    return PROTO_OK;
+}
+proto_status_t proto_check_SEQ_CHUNK(const uint8_t *p, size_t len, uint16_t *detail) {
+    uint16_t n = 0;
+    proto_status_t st = check_array(p, len, PROTO_CHUNK_HEADER_SIZE, 2, PROTO_STEP_SIZE,
+                                    PROTO_MAX_CHUNK_STEPS, detail, &n);
+    if (st != PROTO_OK)
+        return st;
+    if ((uint32_t)rd_u16(p) + n > 0xFFFFu)
+        FAIL_AT(PROTO_ERR_FIELD, 0); /* first_step */
+    for (uint16_t i = 0; i < n; i++) {
+        size_t off = PROTO_CHUNK_HEADER_SIZE + (size_t)i * PROTO_STEP_SIZE + 2u;
+        if (rd_u16(p + off) & (uint16_t)~PROTO_STEP_FLAGS_MASK)
+            FAIL_AT(PROTO_ERR_FIELD, off); /* a reserved step flag */
     }
+    return PROTO_OK;
+}
+proto_status_t proto_check_SEQ_COMMIT(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_SEQ_COMMIT_SIZE);
+    return PROTO_OK;
+}
+proto_status_t proto_check_START(const uint8_t *p, size_t len, uint16_t *detail) {
+    (void)p;
+    (void)len;
+    *detail = 0;
+    return PROTO_OK;
+}
+proto_status_t proto_check_STOP(const uint8_t *p, size_t len, uint16_t *detail) {
+    return proto_check_START(p, len, detail);
+}
+proto_status_t proto_check_STATUS(const uint8_t *p, size_t len, uint16_t *detail) {
+    return proto_check_START(p, len, detail);
+}
+proto_status_t proto_check_CONFIG_GET(const uint8_t *p, size_t len, uint16_t *detail) {
+    return proto_check_START(p, len, detail);
+}
+static void config_read(const uint8_t *b, proto_config_t *m);
+proto_status_t proto_check_CONFIG_SET(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_CONFIG_SIZE);
+    proto_config_t c;
+    config_read(p, &c);
+    return proto_config_check(&c, detail);
+}
+proto_status_t proto_check_REBOOT_BOOT(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_REBOOT_SIZE);
+    if (rd_u32(p) != PROTO_REBOOT_KEY)
+        FAIL_AT(PROTO_ERR_FIELD, 0);
+    return PROTO_OK;
+}
+proto_status_t proto_check_EVENT(const uint8_t *p, size_t len, uint16_t *detail) {
+    uint16_t n = 0;
+    proto_status_t st = check_array(p, len, PROTO_EVENT_HEADER_SIZE, 4, PROTO_EVENT_SIZE,
+                                    PROTO_MAX_EVENTS_PER_BATCH, detail, &n);
+    if (st != PROTO_OK)
+        return st;
+    for (uint16_t i = 0; i < n; i++) {
+        size_t off = PROTO_EVENT_HEADER_SIZE + (size_t)i * PROTO_EVENT_SIZE + 16u;
+        uint16_t flags = rd_u16(p + off);
+        if ((flags & (uint16_t)~PROTO_EVT_FLAGS_MASK) ||
+            ((flags & PROTO_EVT_STROBE_OK) && (flags & PROTO_EVT_STROBE_MISSING)))
+            FAIL_AT(PROTO_ERR_FIELD, off);
+    }
+    return PROTO_OK;
+}
+proto_status_t proto_check_EVENT_LOSS(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_EVENT_LOSS_SIZE);
+    uint32_t lost = rd_u32(p);
+    if (lost == 0)
+        FAIL_AT(PROTO_ERR_FIELD, 0);
+    if (rd_u64(p + 8) < lost)
+        FAIL_AT(PROTO_ERR_FIELD, 8);
+    return PROTO_OK;
+}
+proto_status_t proto_check_LOG(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_LOG_HEADER_SIZE);
+    if (len > PROTO_LOG_HEADER_SIZE + PROTO_LOG_MAX_TEXT)
+        FAIL_AT(PROTO_ERR_LENGTH, PROTO_LOG_HEADER_SIZE + PROTO_LOG_MAX_TEXT);
+    if (p[0] > PROTO_LOG_ERROR)
+        FAIL_AT(PROTO_ERR_FIELD, 0);
+    for (size_t i = PROTO_LOG_HEADER_SIZE; i < len; i++)
+        if (p[i] == 0)
+            FAIL_AT(PROTO_ERR_FIELD, i); /* text is UTF-8 without NUL */
+    return PROTO_OK;
+}
+proto_status_t proto_check_ERROR(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_ERROR_SIZE);
+    uint16_t st = rd_u16(p);
+    if (st == PROTO_OK || !proto_status_known(st))
+        FAIL_AT(PROTO_ERR_FIELD, 0);
+    return PROTO_OK;
+}
+proto_status_t proto_check_SEQ_DONE(const uint8_t *p, size_t len, uint16_t *detail) {
+    NEED_AT_LEAST(PROTO_SEQ_DONE_SIZE);
+    if (!proto_status_known(rd_u16(p)))
+        FAIL_AT(PROTO_ERR_FIELD, 0);
+    return PROTO_OK;
 }
 
 /* Common guards. */
@@ -89,6 +225,14 @@ const char *proto_type_str(uint8_t type) {
     do {                                                                                           \
         if (buf == NULL || cap < (n))                                                              \
             return PROTO_ERR_BUFFER;                                                               \
+    } while (0)
+/* Runs the type's payload check (the field offset is the check's business: see proto.h). */
+#define CHECKED(name)                                                                              \
+    do {                                                                                           \
+        uint16_t detail_ = 0;                                                                      \
+        proto_status_t st_ = proto_check_##name(p, len, &detail_);                                 \
+        if (st_ != PROTO_OK)                                                                       \
+            return st_;                                                                            \
     } while (0)
 #define NEED_LEN(n)                                                                                \
     do {                                                                                           \
@@ -132,10 +276,8 @@ proto_status_t proto_hello_encode(const proto_hello_t *m, uint8_t *buf, size_t c
     return PROTO_OK;
 }
 proto_status_t proto_hello_decode(const uint8_t *p, size_t len, proto_hello_t *m) {
-    NEED_LEN(PROTO_HELLO_SIZE);
+    CHECKED(HELLO);
     m->host_max_payload = rd_u16(p);
-    if (m->host_max_payload < 64)
-        return PROTO_ERR_FIELD;
     return PROTO_OK;
 }
 
@@ -163,11 +305,12 @@ proto_status_t proto_info_encode(const proto_info_t *m, uint8_t *buf, size_t cap
     wr_u16(buf + 54, m->reset_cause);
     wr_u32(buf + 56, m->min_exposure_us);
     wr_u32(buf + 60, m->max_exposure_us);
+    wr_u32(buf + 64, m->notice_us);
     *len = PROTO_INFO_SIZE;
     return PROTO_OK;
 }
 proto_status_t proto_info_decode(const uint8_t *p, size_t len, proto_info_t *m) {
-    NEED_LEN(PROTO_INFO_SIZE);
+    NEED_LEN(PROTO_INFO_SIZE_1_0); /* a 1.0 device sends no notice_us */
     memset(m, 0, sizeof *m);
     result_read(p, &m->result);
     m->proto_version = p[4];
@@ -195,6 +338,7 @@ proto_status_t proto_info_decode(const uint8_t *p, size_t len, proto_info_t *m) 
     m->reset_cause = rd_u16(p + 54);
     m->min_exposure_us = rd_u32(p + 56);
     m->max_exposure_us = rd_u32(p + 60);
+    m->notice_us = len >= PROTO_INFO_SIZE ? rd_u32(p + 64) : 0u;
     if (!status_known(m->result.status) || m->timer_hz == 0 || m->max_payload < 64 ||
         m->min_exposure_us > m->max_exposure_us)
         return PROTO_ERR_FIELD;
@@ -209,7 +353,7 @@ proto_status_t proto_ping_encode(const proto_ping_t *m, uint8_t *buf, size_t cap
     return PROTO_OK;
 }
 proto_status_t proto_ping_decode(const uint8_t *p, size_t len, proto_ping_t *m) {
-    NEED_LEN(PROTO_PING_SIZE);
+    CHECKED(PING);
     m->token = rd_u32(p);
     return PROTO_OK;
 }
@@ -247,13 +391,11 @@ proto_status_t proto_seq_begin_encode(const proto_seq_begin_t *m, uint8_t *buf, 
     return PROTO_OK;
 }
 proto_status_t proto_seq_begin_decode(const uint8_t *p, size_t len, proto_seq_begin_t *m) {
-    NEED_LEN(PROTO_SEQ_BEGIN_SIZE);
+    CHECKED(SEQ_BEGIN);
     m->step_count = rd_u16(p);
     m->mode = p[2];
     m->loop_count = rd_u32(p + 4);
     m->slave_delay_us = rd_u32(p + 8);
-    if (m->mode > PROTO_MODE_SLAVE)
-        return PROTO_ERR_FIELD;
     return PROTO_OK;
 }
 
@@ -292,21 +434,10 @@ proto_status_t proto_seq_chunk_encode(uint16_t first_step, const proto_step_t *s
     return PROTO_OK;
 }
 proto_status_t proto_seq_chunk_decode(const uint8_t *p, size_t len, proto_seq_chunk_t *m) {
-    NEED_LEN(PROTO_CHUNK_HEADER_SIZE);
+    CHECKED(SEQ_CHUNK);
     m->first_step = rd_u16(p);
     m->count = rd_u16(p + 2);
     m->steps = p + PROTO_CHUNK_HEADER_SIZE;
-    if (m->count == 0 || m->count > PROTO_MAX_CHUNK_STEPS)
-        return PROTO_ERR_FIELD;
-    if (len != PROTO_CHUNK_HEADER_SIZE + (size_t)m->count * PROTO_STEP_SIZE)
-        return PROTO_ERR_LENGTH;
-    if ((uint32_t)m->first_step + m->count > 0xFFFFu)
-        return PROTO_ERR_FIELD;
-    for (uint16_t i = 0; i < m->count; i++) {
-        uint16_t flags = rd_u16(m->steps + (size_t)i * PROTO_STEP_SIZE + 2);
-        if (flags & (uint16_t)~PROTO_STEP_FLAGS_MASK)
-            return PROTO_ERR_FIELD;
-    }
     return PROTO_OK;
 }
 void proto_chunk_step(const proto_seq_chunk_t *m, uint16_t i, proto_step_t *out) {
@@ -322,7 +453,7 @@ proto_status_t proto_seq_commit_encode(const proto_seq_commit_t *m, uint8_t *buf
     return PROTO_OK;
 }
 proto_status_t proto_seq_commit_decode(const uint8_t *p, size_t len, proto_seq_commit_t *m) {
-    NEED_LEN(PROTO_SEQ_COMMIT_SIZE);
+    CHECKED(SEQ_COMMIT);
     m->steps_crc = rd_u32(p);
     return PROTO_OK;
 }
@@ -401,22 +532,10 @@ proto_status_t proto_event_batch_encode(uint32_t first_index, const proto_event_
     return PROTO_OK;
 }
 proto_status_t proto_event_batch_decode(const uint8_t *p, size_t len, proto_event_batch_t *m) {
-    NEED_LEN(PROTO_EVENT_HEADER_SIZE);
+    CHECKED(EVENT);
     m->first_index = rd_u32(p);
     m->count = rd_u16(p + 4);
     m->records = p + PROTO_EVENT_HEADER_SIZE;
-    if (m->count == 0 || m->count > PROTO_MAX_EVENTS_PER_BATCH)
-        return PROTO_ERR_FIELD;
-    if (len != PROTO_EVENT_HEADER_SIZE + (size_t)m->count * PROTO_EVENT_SIZE)
-        return PROTO_ERR_LENGTH;
-    for (uint16_t i = 0; i < m->count; i++) {
-        const uint8_t *r = m->records + (size_t)i * PROTO_EVENT_SIZE;
-        uint16_t flags = rd_u16(r + 16);
-        if (flags & (uint16_t)~PROTO_EVT_FLAGS_MASK)
-            return PROTO_ERR_FIELD;
-        if ((flags & PROTO_EVT_STROBE_OK) && (flags & PROTO_EVT_STROBE_MISSING))
-            return PROTO_ERR_FIELD;
-    }
     return PROTO_OK;
 }
 void proto_batch_event(const proto_event_batch_t *m, uint16_t i, proto_event_t *out) {
@@ -434,12 +553,10 @@ proto_status_t proto_event_loss_encode(const proto_event_loss_t *m, uint8_t *buf
     return PROTO_OK;
 }
 proto_status_t proto_event_loss_decode(const uint8_t *p, size_t len, proto_event_loss_t *m) {
-    NEED_LEN(PROTO_EVENT_LOSS_SIZE);
+    CHECKED(EVENT_LOSS);
     m->lost = rd_u32(p);
     m->first_lost_index = rd_u32(p + 4);
     m->total_lost = rd_u64(p + 8);
-    if (m->lost == 0 || m->total_lost < m->lost)
-        return PROTO_ERR_FIELD;
     return PROTO_OK;
 }
 
@@ -460,21 +577,12 @@ proto_status_t proto_log_encode(const proto_log_t *m, uint8_t *buf, size_t cap, 
     return PROTO_OK;
 }
 proto_status_t proto_log_decode(const uint8_t *p, size_t len, proto_log_t *m) {
-    NEED_LEN(PROTO_LOG_HEADER_SIZE);
-    if (len > PROTO_LOG_HEADER_SIZE + PROTO_LOG_MAX_TEXT)
-        return PROTO_ERR_LENGTH;
+    CHECKED(LOG);
     m->level = p[0];
     m->code = rd_u16(p + 2);
     m->timestamp = rd_u64(p + 4);
     m->text = (const char *)(p + PROTO_LOG_HEADER_SIZE);
     m->text_len = (uint16_t)(len - PROTO_LOG_HEADER_SIZE);
-    if (m->level > PROTO_LOG_ERROR)
-        return PROTO_ERR_FIELD;
-    for (uint16_t i = 0; i < m->text_len; i++) {
-        uint8_t c = (uint8_t)m->text[i];
-        if (c == 0)
-            return PROTO_ERR_FIELD; /* text is UTF-8 without NUL */
-    }
     return PROTO_OK;
 }
 
@@ -492,13 +600,11 @@ proto_status_t proto_error_encode(const proto_error_t *m, uint8_t *buf, size_t c
     return PROTO_OK;
 }
 proto_status_t proto_error_decode(const uint8_t *p, size_t len, proto_error_t *m) {
-    NEED_LEN(PROTO_ERROR_SIZE);
+    CHECKED(ERROR);
     m->status = rd_u16(p);
     m->detail = rd_u16(p + 2);
     m->ref_seq = rd_u16(p + 4);
     m->ref_type = p[6];
-    if (m->status == PROTO_OK || !status_known(m->status))
-        return PROTO_ERR_FIELD;
     return PROTO_OK;
 }
 
@@ -515,14 +621,12 @@ proto_status_t proto_seq_done_encode(const proto_seq_done_t *m, uint8_t *buf, si
     return PROTO_OK;
 }
 proto_status_t proto_seq_done_decode(const uint8_t *p, size_t len, proto_seq_done_t *m) {
-    NEED_LEN(PROTO_SEQ_DONE_SIZE);
+    CHECKED(SEQ_DONE);
     m->reason = rd_u16(p);
     m->last_step = rd_u16(p + 2);
     m->loops = rd_u32(p + 4);
     m->events = rd_u32(p + 8);
     m->strobe_missing = rd_u32(p + 12);
-    if (!status_known(m->reason))
-        return PROTO_ERR_FIELD;
     return PROTO_OK;
 }
 
@@ -614,9 +718,7 @@ proto_status_t proto_reboot_encode(const proto_reboot_t *m, uint8_t *buf, size_t
     return PROTO_OK;
 }
 proto_status_t proto_reboot_decode(const uint8_t *p, size_t len, proto_reboot_t *m) {
-    NEED_LEN(PROTO_REBOOT_SIZE);
+    CHECKED(REBOOT_BOOT);
     m->key = rd_u32(p);
-    if (m->key != PROTO_REBOOT_KEY)
-        return PROTO_ERR_FIELD;
     return PROTO_OK;
 }

@@ -2,7 +2,14 @@
  * Command handler: every request of fringe/proto.h. Each answer carries the request's type and
  * seq with PROTO_FLAG_RESPONSE; a failed request is answered with the 4-byte result alone
  * (status + detail: failing step, field offset). Requests the device cannot understand (unknown
- * type, a response or device-only type) are answered with an ERROR carrying the same seq.
+ * type, a response or device-only type) are answered with an unsolicited ERROR whose ref_seq
+ * is the request's seq.
+ *
+ * The receiver's checks run in one order for every request (PROTOCOL.md §3.1): type, direction,
+ * then the type's payload check from the message list (length and every field, with the
+ * field's offset as detail; bytes past a fixed-size payload are ignored there, never here),
+ * then the handler's state and semantic checks. Handlers are named on_<TYPE> and dispatched
+ * from PROTO_REQUESTS, so a request type without a handler does not compile.
  */
 #include <string.h>
 
@@ -13,17 +20,23 @@ static void respond(const proto_header_t *h, const uint8_t *buf, size_t n) {
     core_link_send(h->type, h->seq, PROTO_FLAG_RESPONSE, buf, n);
 }
 
-static void on_hello(const proto_header_t *h, const uint8_t *p) {
+/* A payload the list's check accepted: the decoders cannot fail on it. */
+#define DECODE(fn, req)                                                                            \
+    do {                                                                                           \
+        if (fn(p, h->length, (req)) != PROTO_OK) {                                                 \
+            core_internal_fault((uint16_t)__LINE__);                                               \
+            return;                                                                                \
+        }                                                                                          \
+    } while (0)
+
+/* STATE carries the fault when the device is in FAULT (PROTOCOL.md §5). */
+static uint16_t state_detail(void) {
+    return g_core.state == PROTO_STATE_FAULT ? g_core.fault : 0u;
+}
+
+static void on_HELLO(const proto_header_t *h, const uint8_t *p) {
     proto_hello_t req;
-    proto_status_t st = proto_hello_decode(p, h->length, &req);
-    if (st != PROTO_OK) {
-        core_send_result(h->type, h->seq, st, 0);
-        return;
-    }
-    if (req.host_max_payload < 64u) {
-        core_send_result(h->type, h->seq, PROTO_ERR_FIELD, 0);
-        return;
-    }
+    DECODE(proto_hello_decode, &req);
     g_core.host_max_payload = req.host_max_payload;
     hal_board_info_t board;
     memset(&board, 0, sizeof board);
@@ -46,19 +59,16 @@ static void on_hello(const proto_header_t *h, const uint8_t *p) {
     info.reset_cause = g_core.reset_cause;
     info.min_exposure_us = g_core.cfg.min_exposure_us;
     info.max_exposure_us = g_core.cfg.max_exposure_us;
+    info.notice_us = core_notice_us();
     uint8_t buf[PROTO_INFO_SIZE];
     size_t n = 0;
     if (proto_info_encode(&info, buf, sizeof buf, &n) == PROTO_OK)
         respond(h, buf, n);
 }
 
-static void on_ping(const proto_header_t *h, const uint8_t *p) {
+static void on_PING(const proto_header_t *h, const uint8_t *p) {
     proto_ping_t req;
-    proto_status_t st = proto_ping_decode(p, h->length, &req);
-    if (st != PROTO_OK) {
-        core_send_result(h->type, h->seq, st, 0);
-        return;
-    }
+    DECODE(proto_ping_decode, &req);
     proto_pong_t pong = {
         .result = {PROTO_OK, 0}, .token = req.token, .device_ticks = hal_clock_now()};
     uint8_t buf[PROTO_PONG_SIZE];
@@ -67,17 +77,9 @@ static void on_ping(const proto_header_t *h, const uint8_t *p) {
         respond(h, buf, n);
 }
 
-static void on_seq_begin(const proto_header_t *h, const uint8_t *p) {
+static void on_SEQ_BEGIN(const proto_header_t *h, const uint8_t *p) {
     proto_seq_begin_t req;
-    proto_status_t st = proto_seq_begin_decode(p, h->length, &req);
-    if (st == PROTO_ERR_FIELD) {
-        core_send_result(h->type, h->seq, PROTO_ERR_MODE, 2);
-        return;
-    }
-    if (st != PROTO_OK) {
-        core_send_result(h->type, h->seq, st, 0);
-        return;
-    }
+    DECODE(proto_seq_begin_decode, &req);
     if (core_run_active()) {
         core_send_result(h->type, h->seq, PROTO_ERR_BUSY, 0);
         return;
@@ -102,19 +104,15 @@ static void on_seq_begin(const proto_header_t *h, const uint8_t *p) {
     core_send_result(h->type, h->seq, PROTO_OK, 0);
 }
 
-static void on_seq_chunk(const proto_header_t *h, const uint8_t *p) {
+static void on_SEQ_CHUNK(const proto_header_t *h, const uint8_t *p) {
     proto_seq_chunk_t req;
-    proto_status_t st = proto_seq_chunk_decode(p, h->length, &req);
-    if (st != PROTO_OK) {
-        core_send_result(h->type, h->seq, st, 0);
-        return;
-    }
+    DECODE(proto_seq_chunk_decode, &req);
     if (core_run_active()) {
         core_send_result(h->type, h->seq, PROTO_ERR_BUSY, 0);
         return;
     }
     if (!g_core.uploading) {
-        core_send_result(h->type, h->seq, PROTO_ERR_STATE, 0);
+        core_send_result(h->type, h->seq, PROTO_ERR_STATE, state_detail());
         return;
     }
     /* Chunks come in order, without gaps or overlaps; detail names the step expected next. */
@@ -129,19 +127,15 @@ static void on_seq_chunk(const proto_header_t *h, const uint8_t *p) {
     core_send_result(h->type, h->seq, PROTO_OK, 0);
 }
 
-static void on_seq_commit(const proto_header_t *h, const uint8_t *p) {
+static void on_SEQ_COMMIT(const proto_header_t *h, const uint8_t *p) {
     proto_seq_commit_t req;
-    proto_status_t st = proto_seq_commit_decode(p, h->length, &req);
-    if (st != PROTO_OK) {
-        core_send_result(h->type, h->seq, st, 0);
-        return;
-    }
+    DECODE(proto_seq_commit_decode, &req);
     if (core_run_active()) {
         core_send_result(h->type, h->seq, PROTO_ERR_BUSY, 0);
         return;
     }
     if (!g_core.uploading) {
-        core_send_result(h->type, h->seq, PROTO_ERR_STATE, 0);
+        core_send_result(h->type, h->seq, PROTO_ERR_STATE, state_detail());
         return;
     }
     if (g_core.upload_next != g_core.step_count) {
@@ -156,7 +150,7 @@ static void on_seq_commit(const proto_header_t *h, const uint8_t *p) {
         return;
     }
     uint16_t detail = 0;
-    st = core_seq_validate(&detail);
+    proto_status_t st = core_seq_validate(&detail);
     if (st != PROTO_OK) {
         core_send_result(h->type, h->seq, st, detail);
         return;
@@ -167,11 +161,8 @@ static void on_seq_commit(const proto_header_t *h, const uint8_t *p) {
     core_send_result(h->type, h->seq, PROTO_OK, 0);
 }
 
-static void on_start(const proto_header_t *h) {
-    if (h->length != 0) {
-        core_send_result(h->type, h->seq, PROTO_ERR_LENGTH, 0);
-        return;
-    }
+static void on_START(const proto_header_t *h, const uint8_t *p) {
+    (void)p;
     if (core_run_active()) {
         core_send_result(h->type, h->seq, PROTO_ERR_BUSY, 0);
         return;
@@ -195,11 +186,8 @@ static void on_start(const proto_header_t *h) {
     core_run_start();
 }
 
-static void on_stop(const proto_header_t *h) {
-    if (h->length != 0) {
-        core_send_result(h->type, h->seq, PROTO_ERR_LENGTH, 0);
-        return;
-    }
+static void on_STOP(const proto_header_t *h, const uint8_t *p) {
+    (void)p;
     /* Idle first, answer second: the answer proves the outputs are idle. */
     bool active = core_run_active();
     if (active)
@@ -208,11 +196,8 @@ static void on_stop(const proto_header_t *h) {
     core_run_stop();
 }
 
-static void on_status(const proto_header_t *h) {
-    if (h->length != 0) {
-        core_send_result(h->type, h->seq, PROTO_ERR_LENGTH, 0);
-        return;
-    }
+static void on_STATUS(const proto_header_t *h, const uint8_t *p) {
+    (void)p;
     proto_status_report_t r;
     memset(&r, 0, sizeof r);
     r.state = g_core.state;
@@ -231,24 +216,16 @@ static void on_status(const proto_header_t *h) {
         respond(h, buf, n);
 }
 
-static void on_config_set(const proto_header_t *h, const uint8_t *p) {
+static void on_CONFIG_SET(const proto_header_t *h, const uint8_t *p) {
     proto_config_t cfg;
-    proto_status_t st = proto_config_decode(p, h->length, &cfg);
-    if (st == PROTO_ERR_FIELD) {
-        core_send_result(h->type, h->seq, PROTO_ERR_CONFIG, 0);
-        return;
-    }
-    if (st != PROTO_OK) {
-        core_send_result(h->type, h->seq, st, 0);
-        return;
-    }
+    DECODE(proto_config_decode, &cfg);
     if (core_run_active()) {
         core_send_result(h->type, h->seq, PROTO_ERR_BUSY, 0);
         return;
     }
     proto_config_t old = g_core.cfg;
     uint16_t detail = 0;
-    st = core_config_apply(&cfg, &detail);
+    proto_status_t st = core_config_apply(&cfg, &detail);
     if (st != PROTO_OK) {
         g_core.cfg = old;
         core_send_result(h->type, h->seq, st, detail);
@@ -258,11 +235,8 @@ static void on_config_set(const proto_header_t *h, const uint8_t *p) {
     core_send_result(h->type, h->seq, PROTO_OK, 0);
 }
 
-static void on_config_get(const proto_header_t *h) {
-    if (h->length != 0) {
-        core_send_result(h->type, h->seq, PROTO_ERR_LENGTH, 0);
-        return;
-    }
+static void on_CONFIG_GET(const proto_header_t *h, const uint8_t *p) {
+    (void)p;
     proto_config_resp_t r = {.result = {PROTO_OK, 0}, .config = g_core.cfg};
     uint8_t buf[PROTO_CONFIG_RESP_SIZE];
     size_t n = 0;
@@ -270,17 +244,9 @@ static void on_config_get(const proto_header_t *h) {
         respond(h, buf, n);
 }
 
-static void on_reboot(const proto_header_t *h, const uint8_t *p) {
+static void on_REBOOT_BOOT(const proto_header_t *h, const uint8_t *p) {
     proto_reboot_t req;
-    proto_status_t st = proto_reboot_decode(p, h->length, &req);
-    if (st != PROTO_OK) {
-        core_send_result(h->type, h->seq, st, 0);
-        return;
-    }
-    if (req.key != PROTO_REBOOT_KEY) {
-        core_send_result(h->type, h->seq, PROTO_ERR_FIELD, 0);
-        return;
-    }
+    DECODE(proto_reboot_decode, &req);
     if (core_run_active()) {
         core_send_result(h->type, h->seq, PROTO_ERR_BUSY, 0);
         return;
@@ -290,48 +256,33 @@ static void on_reboot(const proto_header_t *h, const uint8_t *p) {
 }
 
 void core_cmd_handle(const proto_header_t *h, const uint8_t *payload) {
-    if ((h->flags & PROTO_FLAG_RESPONSE) || !proto_type_is_request(h->type)) {
-        proto_status_t st = (h->type == 0 || h->type > PROTO_MSG_MAX) ? PROTO_ERR_UNKNOWN_TYPE
-                                                                      : PROTO_ERR_DIRECTION;
-        core_send_error(st, 0, h->seq, h->type, PROTO_FLAG_RESPONSE);
+    /* 1. type, 2. direction: an unsolicited ERROR naming the request (ref_seq, ref_type). */
+    const proto_msg_info_t *m = proto_msg_info(h->type);
+    if (m == NULL) {
+        core_send_error(PROTO_ERR_UNKNOWN_TYPE, 0, h->seq, h->type);
         return;
     }
+    if (m->dir != PROTO_DIR_REQUEST || (h->flags & PROTO_FLAG_RESPONSE)) {
+        core_send_error(PROTO_ERR_DIRECTION, 0, h->seq, h->type);
+        return;
+    }
+    /* 3. length and fields, by the list's check for the type. */
+    uint16_t detail = 0;
+    proto_status_t st = m->check(payload, h->length, &detail);
+    if (st != PROTO_OK) {
+        core_send_result(h->type, h->seq, st, detail);
+        return;
+    }
+    /* 4. the handler: state, then meaning. */
     switch (h->type) {
-        case PROTO_MSG_HELLO:
-            on_hello(h, payload);
-            break;
-        case PROTO_MSG_PING:
-            on_ping(h, payload);
-            break;
-        case PROTO_MSG_SEQ_BEGIN:
-            on_seq_begin(h, payload);
-            break;
-        case PROTO_MSG_SEQ_CHUNK:
-            on_seq_chunk(h, payload);
-            break;
-        case PROTO_MSG_SEQ_COMMIT:
-            on_seq_commit(h, payload);
-            break;
-        case PROTO_MSG_START:
-            on_start(h);
-            break;
-        case PROTO_MSG_STOP:
-            on_stop(h);
-            break;
-        case PROTO_MSG_STATUS:
-            on_status(h);
-            break;
-        case PROTO_MSG_CONFIG_SET:
-            on_config_set(h, payload);
-            break;
-        case PROTO_MSG_CONFIG_GET:
-            on_config_get(h);
-            break;
-        case PROTO_MSG_REBOOT_BOOT:
-            on_reboot(h, payload);
-            break;
+#define X_DISPATCH(name, code, layout, size, elem, max_elems, response)                            \
+    case PROTO_MSG_##name:                                                                         \
+        on_##name(h, payload);                                                                     \
+        break;
+        PROTO_REQUESTS(X_DISPATCH)
+#undef X_DISPATCH
         default:
-            core_send_error(PROTO_ERR_UNKNOWN_TYPE, 0, h->seq, h->type, PROTO_FLAG_RESPONSE);
+            core_internal_fault((uint16_t)__LINE__); /* a request of the list without a case */
             break;
     }
 }

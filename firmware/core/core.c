@@ -35,6 +35,16 @@ uint64_t core_us_to_ticks(uint64_t us) {
     return us * g_core.hz / 1000000u;
 }
 
+static uint32_t ticks_to_us_ceil(uint64_t ticks) {
+    return (uint32_t)((ticks * 1000000u + g_core.hz - 1u) / g_core.hz);
+}
+
+uint32_t core_notice_us(void) {
+    return ticks_to_us_ceil(g_core.notice);
+}
+
+/* The build's defaults must run in both modes: the dead time covers the notice master mode
+ * needs (PROTOCOL.md §4.13, firmware/README.md). */
 static void default_config(proto_config_t *c) {
     memset(c, 0, sizeof *c);
     c->polarity = 0;
@@ -42,6 +52,8 @@ static void default_config(proto_config_t *c) {
     c->max_exposure_us = 1000000;
     c->settle_us = 50;
     c->dead_time_us = 50;
+    if (c->dead_time_us < core_notice_us())
+        c->dead_time_us = core_notice_us();
     c->strobe_window_us = 1000;
     c->link_timeout_ms = 2000;
     c->pattern_count = 256;
@@ -152,7 +164,8 @@ void core_init(void) {
     core_rxq_init(&g_core.rxq);
     g_core.hz = hal_clock_hz();
     g_core.lead = hal_timer_min_lead();
-    g_core.notice = g_core.lead + g_core.lead / 2u;
+    g_core.notice = 2u * g_core.lead;
+    g_core.place = g_core.lead + g_core.lead / 2u;
     g_core.state = PROTO_STATE_IDLE;
     g_core.host_max_payload = PROTO_MAX_PAYLOAD;
     core_link_init();
@@ -164,7 +177,7 @@ void core_init(void) {
         g_core.reset_cause = PROTO_ERR_WATCHDOG;
         g_core.state = PROTO_STATE_FAULT;
         g_core.fault = PROTO_ERR_WATCHDOG;
-        core_send_error(PROTO_ERR_WATCHDOG, 0, 0xFFFFu, 0, PROTO_FLAG_UNSOLICITED);
+        core_send_error(PROTO_ERR_WATCHDOG, 0, 0xFFFFu, 0);
         core_send_log(PROTO_LOG_ERROR, PROTO_ERR_WATCHDOG, "watchdog reset: outputs idle", 0);
     }
 }
@@ -224,9 +237,13 @@ static void run_due_timers(void) {
     }
 }
 
+bool core_link_watch_armed(void) {
+    return core_run_active() && g_core.cfg.link_timeout_ms != 0;
+}
+
 /* Link silence is measured from the last received byte while a run is active. */
 static void link_watch(void) {
-    if (core_run_active() && g_core.cfg.link_timeout_ms != 0) {
+    if (core_link_watch_armed()) {
         uint64_t limit = core_us_to_ticks((uint64_t)g_core.cfg.link_timeout_ms * 1000u);
         core_timer_set(CORE_T_LINK, g_core.last_rx + limit);
     } else {

@@ -52,7 +52,10 @@ typedef struct {
     proto_config_t cfg;
     uint32_t hz;     /* hal_clock_hz() */
     uint32_t lead;   /* hal_timer_min_lead() */
-    uint32_t notice; /* how far ahead the core acts: lead plus half a lead of reaction slack */
+    uint32_t notice; /* how far ahead the core acts on a master step (its alarm): two leads, the
+                        lead itself, half a lead of reaction slack and half a lead for placing
+                        the step's pulses. The master-mode dead-time floor (INFO notice_us). */
+    uint32_t place;  /* least time from a step's check to its first pulse: lead + lead / 2 */
 
     /* sequence store and upload */
     proto_step_t steps[CORE_MAX_STEPS];
@@ -133,6 +136,8 @@ extern core_t g_core;
 
 /* core.c */
 uint64_t core_us_to_ticks(uint64_t us);
+/* g_core.notice in microseconds, rounded up (INFO notice_us, the master-mode dead-time floor). */
+uint32_t core_notice_us(void);
 void core_timer_set(core_timer_t t, uint64_t at);
 void core_timer_clear(core_timer_t t);
 void core_internal_fault(uint16_t line);
@@ -147,8 +152,9 @@ uint32_t core_link_free(void);
 /* Queues one frame; returns false (counted in tx_dropped) when it does not fit. */
 bool core_link_send(uint8_t type, uint16_t seq, uint8_t flags, const uint8_t *payload, size_t len);
 void core_send_result(uint8_t type, uint16_t seq, proto_status_t st, uint16_t detail);
-void core_send_error(proto_status_t st, uint16_t detail, uint16_t ref_seq, uint8_t ref_type,
-                     uint8_t flags);
+/* Every ERROR is unsolicited, with the running seq; ref_seq / ref_type name the offending frame
+ * when its header is trustworthy, else 0xFFFF / 0 (PROTOCOL.md §4.12). */
+void core_send_error(proto_status_t st, uint16_t detail, uint16_t ref_seq, uint8_t ref_type);
 void core_send_log(uint8_t level, proto_status_t code, const char *text, uint32_t number);
 
 /* cmd.c */

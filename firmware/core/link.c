@@ -1,7 +1,8 @@
 /*
  * Link: received bytes -> frame decoder -> command handler; outgoing frames -> transmit ring ->
  * hal_transport_write(). Receive errors are answered with an unsolicited ERROR naming the
- * problem; the decoder resynchronises on the next delimiter.
+ * problem (and the frame's seq when its CRC was good); the decoder resynchronises on the next
+ * delimiter and never delivers a payload over PROTO_MAX_PAYLOAD.
  */
 #include <string.h>
 
@@ -63,16 +64,14 @@ void core_send_result(uint8_t type, uint16_t seq, proto_status_t st, uint16_t de
         core_link_send(type, seq, PROTO_FLAG_RESPONSE, buf, n);
 }
 
-void core_send_error(proto_status_t st, uint16_t detail, uint16_t ref_seq, uint8_t ref_type,
-                     uint8_t flags) {
+void core_send_error(proto_status_t st, uint16_t detail, uint16_t ref_seq, uint8_t ref_type) {
     uint8_t buf[PROTO_ERROR_SIZE];
     size_t n = 0;
     proto_error_t e = {
         .status = (uint16_t)st, .detail = detail, .ref_seq = ref_seq, .ref_type = ref_type};
     if (proto_error_encode(&e, buf, sizeof buf, &n) != PROTO_OK)
         return;
-    uint16_t seq = (flags & PROTO_FLAG_RESPONSE) ? ref_seq : g_core.unsolicited_seq++;
-    core_link_send(PROTO_MSG_ERROR, seq, flags, buf, n);
+    core_link_send(PROTO_MSG_ERROR, g_core.unsolicited_seq++, PROTO_FLAG_UNSOLICITED, buf, n);
 }
 
 /* Appends the decimal form of `v` to `out` at `*pos` (capacity `cap`). */
@@ -125,12 +124,13 @@ void core_link_poll_rx(void) {
             if (rx == PROTO_RX_FRAME) {
                 core_cmd_handle(proto_decoder_header(&g_core.dec),
                                 proto_decoder_payload(&g_core.dec));
-            } else if (rx == PROTO_RX_VERSION) {
+            } else if (proto_decoder_header_valid(&g_core.dec)) {
+                /* CRC good: the header names the frame (VERSION: detail = its version). */
                 const proto_header_t *h = proto_decoder_header(&g_core.dec);
-                core_send_error(PROTO_ERR_VERSION, h->version, h->seq, h->type,
-                                PROTO_FLAG_UNSOLICITED);
+                core_send_error(proto_rx_status(rx), rx == PROTO_RX_VERSION ? h->version : 0u,
+                                h->seq, h->type);
             } else {
-                core_send_error(proto_rx_status(rx), 0, 0xFFFFu, 0, PROTO_FLAG_UNSOLICITED);
+                core_send_error(proto_rx_status(rx), 0, 0xFFFFu, 0);
             }
         }
     }

@@ -10,8 +10,10 @@
  *   slave, each PROJ_VSYNC tv: CAM_TRIG [tv + delay, tv + delay + exposure); the next step's
  *                       index is latched when that exposure ends.
  *
- * The core acts `lead` ticks ahead of each step (hal_timer_min_lead()). Every step yields one
- * event record, emitted when CAM_STROBE confirms the exposure or its window closes.
+ * The core acts `notice` (two leads of hal_timer_min_lead()) ahead of each master step and
+ * keeps the step's timing when at least `place` (1.5 leads) remain at its check; otherwise the
+ * whole step moves and is marked LATE. Every step yields one event record, emitted when
+ * CAM_STROBE confirms the exposure or its window closes.
  */
 #include <string.h>
 
@@ -185,7 +187,9 @@ static void master_step(void) {
     uint64_t now = hal_clock_now();
     uint16_t flags = 0;
     uint64_t t0 = g_core.t_next;
-    if (t0 < now + g_core.lead) {
+    /* Every pulse of the step starts at or after t0; checking t0 against the lead plus the time
+     * the core needs to place them all covers every deadline of the step, not just the first. */
+    if (t0 < now + g_core.place) {
         t0 = now + g_core.notice; /* the alarm came late: keep the step's own timing intact */
         flags |= PROTO_EVT_LATE;
     }
@@ -343,7 +347,7 @@ void core_run_fault(proto_status_t why, uint16_t detail) {
         g_core.state = PROTO_STATE_FAULT;
         g_core.fault = (uint16_t)why;
     }
-    core_send_error(why, detail, 0xFFFFu, 0, PROTO_FLAG_UNSOLICITED);
+    core_send_error(why, detail, 0xFFFFu, 0);
     core_send_log(PROTO_LOG_ERROR, why, "outputs idled:", (uint32_t)why);
 }
 

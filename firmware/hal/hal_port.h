@@ -48,6 +48,13 @@ void core_isr_tx_ready(void);
 /** The host link closed (cable, socket). The core treats it like link silence. */
 void core_isr_link_down(void);
 
+/**
+ * True while host-link silence can end a run (a run is active and link_timeout_ms is not 0).
+ * A port whose clock is not the wall clock (the virtual-time sim) keeps its clock from running
+ * ahead of the host while this holds, so that host slack is not mistaken for silence.
+ */
+bool core_link_watch_armed(void);
+
 #ifdef __cplusplus
 }
 #endif

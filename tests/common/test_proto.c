@@ -76,6 +76,7 @@ static proto_info_t sample_info(void) {
     m.reset_cause = PROTO_ERR_WATCHDOG;
     m.min_exposure_us = 10;
     m.max_exposure_us = 2000000;
+    m.notice_us = 2000;
     return m;
 }
 
@@ -103,7 +104,11 @@ static void info_round_trip_and_fields(void **state) {
     assert_string_equal(g.board, "0123456789ABCDEF");
     /* forward compatibility: extra bytes ignored */
     assert_int_equal(proto_info_decode(buf, len + 8, &g), PROTO_OK);
-    assert_int_equal(proto_info_decode(buf, len - 1, &g), PROTO_ERR_LENGTH);
+    assert_int_equal(g.notice_us, m.notice_us);
+    /* a revision-1.0 device sends 64 bytes: no notice_us */
+    assert_int_equal(proto_info_decode(buf, PROTO_INFO_SIZE_1_0, &g), PROTO_OK);
+    assert_int_equal(g.notice_us, 0);
+    assert_int_equal(proto_info_decode(buf, PROTO_INFO_SIZE_1_0 - 1, &g), PROTO_ERR_LENGTH);
     /* malformed fields */
     uint8_t save[PROTO_INFO_SIZE];
     memcpy(save, buf, sizeof save);
@@ -163,7 +168,7 @@ static void seq_begin(void **state) {
     assert_int_equal(g.loop_count, 0);
     assert_int_equal(g.slave_delay_us, 1500);
     buf[2] = 2; /* unknown mode */
-    assert_int_equal(proto_seq_begin_decode(buf, len, &g), PROTO_ERR_FIELD);
+    assert_int_equal(proto_seq_begin_decode(buf, len, &g), PROTO_ERR_MODE);
     assert_int_equal(proto_seq_begin_decode(buf, len - 1, &g), PROTO_ERR_LENGTH);
     m.mode = 9;
     assert_int_equal(proto_seq_begin_encode(&m, buf, sizeof buf, &len), PROTO_ERR_FIELD);

@@ -255,17 +255,16 @@ proto_result_t fake_call(uint8_t type, const void *payload, size_t len) {
     uint16_t seq = fake_request(type, payload, len);
     fake_frame_t f;
     while (fake_next_frame(&f)) {
-        if (f.h.seq == seq && (f.h.flags & PROTO_FLAG_RESPONSE)) {
+        /* The answer: a response with the request's seq, or an (unsolicited) ERROR naming it. */
+        proto_error_t e;
+        if (f.h.type == PROTO_MSG_ERROR && proto_error_decode(f.payload, f.len, &e) == PROTO_OK &&
+            e.ref_seq == seq) {
+            proto_result_t r = {e.status, e.detail};
+            return r;
+        }
+        if (f.h.seq == seq && (f.h.flags & PROTO_FLAG_RESPONSE) && f.h.type == type) {
             proto_result_t r = {0xFFFF, 0xFFFF};
-            if (f.h.type == PROTO_MSG_ERROR) {
-                proto_error_t e;
-                if (proto_error_decode(f.payload, f.len, &e) == PROTO_OK) {
-                    r.status = e.status;
-                    r.detail = e.detail;
-                }
-            } else if (f.h.type == type) {
-                proto_result_decode(f.payload, f.len, &r);
-            }
+            proto_result_decode(f.payload, f.len, &r);
             return r;
         }
     }

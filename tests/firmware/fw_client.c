@@ -214,7 +214,13 @@ int fw_request(fw_client_t *c, uint8_t type, const void *payload, size_t len, fw
         if (r <= 0)
             return r;
         if (resp->h.seq == (uint16_t)seq && (resp->h.flags & PROTO_FLAG_RESPONSE) &&
-            (resp->h.type == type || resp->h.type == PROTO_MSG_ERROR))
+            resp->h.type == type)
+            return 1;
+        /* An ERROR is unsolicited; its ref_seq names the request the device refused. */
+        proto_error_t e;
+        if (resp->h.type == PROTO_MSG_ERROR &&
+            proto_error_decode(resp->payload, resp->len, &e) == PROTO_OK &&
+            e.ref_seq == (uint16_t)seq)
             return 1;
     }
 }

@@ -59,8 +59,8 @@ int fw_send_hdr(fw_client_t *c, const proto_header_t *h, const void *payload, si
 /* Waits for the next frame (any kind; unsolicited ones are also collected).
  * 1: got one, 0: timeout, -1: connection closed or error. */
 int fw_recv(fw_client_t *c, fw_frame_t *f, int timeout_ms);
-/* Sends a request and waits for the frame with the same seq and PROTO_FLAG_RESPONSE
- * (of the same type or ERROR). 1 / 0 timeout / -1. */
+/* Sends a request and waits for the frame with the same seq, type and PROTO_FLAG_RESPONSE, or
+ * an ERROR whose ref_seq is the request's seq. 1 / 0 timeout / -1. */
 int fw_request(fw_client_t *c, uint8_t type, const void *payload, size_t len, fw_frame_t *resp,
                int timeout_ms);
 /* Result prefix of a response (status 0xFFFF when it cannot be read; ERROR's status). */

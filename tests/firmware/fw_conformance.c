@@ -177,7 +177,7 @@ static void sc_config(void) {
     fw_frame_t f;
     CHECK(fw_request(&cl, PROTO_MSG_CONFIG_SET, raw, sizeof raw, &f, 3000) == 1, "no answer");
     r = fw_result(&f);
-    CHECK_RESULT(r, PROTO_ERR_LENGTH, 0);
+    CHECK_RESULT(r, PROTO_ERR_LENGTH, PROTO_CONFIG_SIZE);
     c = base_config();
     configure(&c);
 }
@@ -194,7 +194,7 @@ static void sc_validation(void) {
     proto_result_t r;
     /* START before anything */
     r = fw_simple(&cl, PROTO_MSG_SEQ_BEGIN); /* empty payload: wrong length */
-    CHECK_RESULT(r, PROTO_ERR_LENGTH, 0);
+    CHECK_RESULT(r, PROTO_ERR_LENGTH, PROTO_SEQ_BEGIN_SIZE);
     r = fw_upload(&cl, s, 0, PROTO_MODE_MASTER, 1, 0);
     CHECK_RESULT(r, PROTO_ERR_SEQ_EMPTY, 0);
     r = fw_upload(&cl, s, (uint16_t)(info.max_steps + 1), PROTO_MODE_MASTER, 1, 0);
@@ -369,6 +369,287 @@ static void wait_error(int ms) {
             return;
 }
 
+/* Sends one frame and waits for the ERROR naming it (ref_seq = its seq). Checks the ERROR is
+ * unsolicited with a running seq (PROTOCOL.md §4.12). */
+static bool send_for_error(const proto_header_t *h, const void *payload, size_t len,
+                           proto_error_t *out) {
+    memset(out, 0, sizeof *out);
+    if (fw_send_hdr(&cl, h, payload, len) < 0)
+        return false;
+    fw_frame_t f;
+    uint64_t end = fw_ms() + 3000;
+    while (fw_ms() < end) {
+        if (fw_recv(&cl, &f, (int)(end - fw_ms())) != 1)
+            continue;
+        if (f.h.flags & PROTO_FLAG_RESPONSE) {
+            CHECK(!(f.h.seq == h->seq && f.h.type == h->type), "type 0x%02x answered, not refused",
+                  h->type);
+            continue;
+        }
+        if (f.h.type == PROTO_MSG_ERROR && proto_error_decode(f.payload, f.len, out) == PROTO_OK &&
+            out->ref_seq == h->seq) {
+            CHECK((f.h.flags & PROTO_FLAG_UNSOLICITED) != 0, "ERROR without UNSOLICITED");
+            return true;
+        }
+    }
+    return false;
+}
+
+/* COBS-encodes header + payload + CRC by hand: the library refuses to build an oversized frame. */
+static size_t raw_frame(const proto_header_t *h, uint16_t length_field, const uint8_t *payload,
+                        size_t n, uint8_t *out, size_t cap) {
+    static uint8_t raw[PROTO_MAX_RAW_FRAME + 64];
+    proto_header_t hh = *h;
+    hh.length = length_field;
+    proto_header_write(&hh, raw);
+    memcpy(raw + PROTO_HEADER_SIZE, payload, n);
+    uint32_t crc = proto_crc32c(raw, PROTO_HEADER_SIZE + n);
+    for (unsigned i = 0; i < 4; i++)
+        raw[PROTO_HEADER_SIZE + n + i] = (uint8_t)(crc >> (8 * i));
+    size_t len = 0;
+    out[0] = 0;
+    if (proto_cobs_encode(raw, PROTO_HEADER_SIZE + n + 4, out + 1, cap - 2, &len) != PROTO_OK)
+        return 0;
+    out[1 + len] = 0;
+    return len + 2;
+}
+
+/* B.1: a payload over 1024 bytes (by its length field or its bytes) is refused with TOO_BIG
+ * naming the frame; 1024 bytes (a PING with trailing bytes) are answered. */
+static void sc_oversize(void) {
+    static uint8_t pay[PROTO_MAX_PAYLOAD + 8], fr[PROTO_MAX_ENCODED_FRAME + 64];
+    memset(pay, 0x3C, sizeof pay);
+    proto_header_t h = {.version = PROTO_VERSION, .type = PROTO_MSG_PING, .seq = 610};
+    const struct {
+        uint16_t length;
+        size_t bytes;
+        proto_status_t want;
+    } cases[] = {{1025, 1025, PROTO_ERR_TOO_BIG}, {1026, 1026, PROTO_ERR_TOO_BIG},
+                 {1025, 1024, PROTO_ERR_TOO_BIG}, {0xFFFF, 16, PROTO_ERR_TOO_BIG},
+                 {1024, 1025, PROTO_ERR_TOO_BIG}, {8, 4, PROTO_ERR_TRUNCATED},
+                 {4, 8, PROTO_ERR_LENGTH}};
+    for (unsigned i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        h.seq = (uint16_t)(610 + i);
+        size_t n = raw_frame(&h, cases[i].length, pay, cases[i].bytes, fr, sizeof fr);
+        fw_reset_collect(&cl);
+        fw_send_raw(&cl, fr, n);
+        wait_error(3000);
+        /* CRC good: the header is trustworthy, so the ERROR names the frame's seq and type */
+        CHECK(cl.errors == 1 && cl.last_error.status == cases[i].want &&
+                  cl.last_error.ref_seq == h.seq && cl.last_error.ref_type == PROTO_MSG_PING,
+              "length field %u, %zu bytes: errors %u status %u ref_seq %u (want %u, seq %u)",
+              cases[i].length, cases[i].bytes, cl.errors, cl.last_error.status,
+              cl.last_error.ref_seq, cases[i].want, h.seq);
+    }
+    /* exactly 1024 bytes: a PING with 1020 trailing bytes is a PING */
+    fw_frame_t f;
+    proto_pong_t pong;
+    CHECK(fw_request(&cl, PROTO_MSG_PING, pay, PROTO_MAX_PAYLOAD, &f, 3000) == 1 &&
+              f.h.type == PROTO_MSG_PING &&
+              proto_pong_decode(f.payload, f.len, &pong) == PROTO_OK && pong.token == 0x3C3C3C3Cu,
+          "1024-byte PING not answered with PONG");
+}
+
+/* A valid payload of each request type, at its version-1 size (0 when it has no fields). */
+static size_t sample_request(uint8_t type, uint8_t *b) {
+    size_t n = 0;
+    switch (type) {
+        case PROTO_MSG_HELLO: {
+            proto_hello_t m = {.host_max_payload = PROTO_MAX_PAYLOAD};
+            proto_hello_encode(&m, b, 64, &n);
+            break;
+        }
+        case PROTO_MSG_PING: {
+            proto_ping_t m = {.token = 77};
+            proto_ping_encode(&m, b, 64, &n);
+            break;
+        }
+        case PROTO_MSG_SEQ_BEGIN: {
+            proto_seq_begin_t m = {.step_count = 4, .mode = PROTO_MODE_MASTER, .loop_count = 1};
+            proto_seq_begin_encode(&m, b, 64, &n);
+            break;
+        }
+        case PROTO_MSG_SEQ_COMMIT: {
+            proto_seq_commit_t m = {.steps_crc = 0};
+            proto_seq_commit_encode(&m, b, 64, &n);
+            break;
+        }
+        case PROTO_MSG_CONFIG_SET: {
+            proto_config_t c = base_config();
+            proto_config_encode(&c, b, 64, &n);
+            break;
+        }
+        case PROTO_MSG_REBOOT_BOOT:
+            memset(b, 0, PROTO_REBOOT_SIZE); /* a wrong key: FIELD, no reboot */
+            n = PROTO_REBOOT_SIZE;
+            break;
+        case PROTO_MSG_SEQ_CHUNK: {
+            proto_step_t s = {.pattern = 1, .flags = ALL, .exposure_us = 100, .period_us = 20000};
+            proto_seq_chunk_encode(0, &s, 1, b, 64, &n);
+            break;
+        }
+        default:
+            break;
+    }
+    return n;
+}
+
+static proto_result_t request_raw(uint8_t type, const uint8_t *b, size_t n) {
+    fw_frame_t f;
+    proto_result_t none = {0xFFFF, 0xFFFF};
+    if (fw_request(&cl, type, b, n, &f, 3000) != 1)
+        return none;
+    return fw_result(&f);
+}
+
+/* B.2 and B.6, from the message list (the same list PROTOCOL.md §4.0 is checked against):
+ * every fixed-size request one byte short is LENGTH with its size as detail, one byte long is
+ * answered as if exact (trailing bytes ignored); an array request must match its count; every
+ * device-only type and every unlisted code is refused with an unsolicited ERROR naming it. */
+static void sc_message_table(void) {
+    size_t count = 0;
+    const proto_msg_info_t *tab = proto_msg_table(&count);
+    CHECK(count == 16, "message list has %zu types", count);
+    uint8_t b[256];
+    for (size_t i = 0; i < count; i++) {
+        const proto_msg_info_t *m = &tab[i];
+        if (m->dir != PROTO_DIR_REQUEST)
+            continue;
+        if (m->layout == PROTO_LAYOUT_FIXED) {
+            if (m->size > 0) {
+                memset(b, 0, sizeof b);
+                proto_result_t r = request_raw(m->type, b, m->size - 1u);
+                CHECK(r.status == PROTO_ERR_LENGTH && r.detail == m->size,
+                      "%s, %u bytes: status %u detail %u, want LENGTH %u", m->name, m->size - 1u,
+                      r.status, r.detail, m->size);
+            }
+            size_t n = sample_request(m->type, b);
+            CHECK(n == m->size, "%s sample %zu bytes, list says %u", m->name, n, m->size);
+            proto_result_t exact = request_raw(m->type, b, n);
+            b[n] = 0xA5;
+            proto_result_t longer = request_raw(m->type, b, n + 1);
+            CHECK(exact.status == longer.status && exact.detail == longer.detail &&
+                      exact.status != 0xFFFF,
+                  "%s: %zu bytes -> %u/%u, one trailing byte -> %u/%u", m->name, n, exact.status,
+                  exact.detail, longer.status, longer.detail);
+        } else {
+            size_t n = sample_request(m->type, b);
+            b[n] = 0;
+            proto_result_t r = request_raw(m->type, b, n + 1);
+            CHECK(r.status == PROTO_ERR_LENGTH && r.detail == n,
+                  "%s with a trailing byte: status %u detail %u, want LENGTH %zu", m->name,
+                  r.status, r.detail, n);
+        }
+        /* a request's type flagged as a response is the wrong direction */
+        proto_header_t h = {.version = PROTO_VERSION,
+                            .type = m->type,
+                            .seq = (uint16_t)(700 + m->type),
+                            .flags = PROTO_FLAG_RESPONSE};
+        proto_error_t e;
+        CHECK(send_for_error(&h, NULL, 0, &e) && e.status == PROTO_ERR_DIRECTION &&
+                  e.ref_type == m->type,
+              "%s flagged RESPONSE: status %u", m->name, e.status);
+    }
+    for (unsigned t = 0; t < 256; t++) {
+        const proto_msg_info_t *m = proto_msg_info((uint8_t)t);
+        if (m && m->dir == PROTO_DIR_REQUEST)
+            continue;
+        if (!m && t > PROTO_MSG_MAX + 3u && t != 0xFF && t % 37u != 0)
+            continue; /* a sample of the unlisted codes */
+        proto_header_t h = {
+            .version = PROTO_VERSION, .type = (uint8_t)t, .seq = (uint16_t)(800 + t)};
+        proto_error_t e;
+        proto_status_t want = m ? PROTO_ERR_DIRECTION : PROTO_ERR_UNKNOWN_TYPE;
+        CHECK(send_for_error(&h, NULL, 0, &e) && e.status == want && e.ref_type == t,
+              "type 0x%02x: status %u, want %u", t, e.status, want);
+    }
+    CHECK_RESULT(fw_hello(&cl, NULL), PROTO_OK, 0);
+}
+
+/* B.3: field errors name the offending field's byte offset. */
+static void sc_field_offsets(void) {
+    uint8_t b[PROTO_MAX_PAYLOAD];
+    size_t n = 0;
+    proto_seq_begin_t m = {.step_count = 4, .mode = PROTO_MODE_MASTER, .loop_count = 1};
+    proto_seq_begin_encode(&m, b, sizeof b, &n);
+    CHECK_RESULT(request_raw(PROTO_MSG_SEQ_BEGIN, b, n), PROTO_OK, 0);
+    static proto_step_t s[4];
+    fill_steps(s, 4, ALL);
+    proto_seq_chunk_encode(0, s, 4, b, sizeof b, &n);
+    b[2] = 0; /* count 0 */
+    b[3] = 0;
+    CHECK_RESULT(request_raw(PROTO_MSG_SEQ_CHUNK, b, n), PROTO_ERR_FIELD, 2);
+    proto_seq_chunk_encode(0, s, 4, b, sizeof b, &n);
+    b[2] = 86; /* count over 85 */
+    CHECK_RESULT(request_raw(PROTO_MSG_SEQ_CHUNK, b, n), PROTO_ERR_FIELD, 2);
+    proto_seq_chunk_encode(0, s, 4, b, sizeof b, &n);
+    b[4 + 2 * 12 + 2] |= 0x40; /* reserved flag in step 2 */
+    CHECK_RESULT(request_raw(PROTO_MSG_SEQ_CHUNK, b, n), PROTO_ERR_FIELD, 30);
+    proto_seq_chunk_encode(0, s, 4, b, sizeof b, &n);
+    b[4 + 3 * 12 + 3] = 0x80; /* reserved flag (high byte) in step 3 */
+    CHECK_RESULT(request_raw(PROTO_MSG_SEQ_CHUNK, b, n), PROTO_ERR_FIELD, 42);
+    proto_seq_begin_encode(&m, b, sizeof b, &n);
+    b[2] = 2; /* mode */
+    CHECK_RESULT(request_raw(PROTO_MSG_SEQ_BEGIN, b, n), PROTO_ERR_MODE, 2);
+    uint8_t hello[2] = {63, 0};
+    CHECK_RESULT(request_raw(PROTO_MSG_HELLO, hello, 2), PROTO_ERR_FIELD, 0);
+    proto_config_t c = base_config();
+    proto_config_encode(&c, b, sizeof b, &n);
+    b[1] = 0x80; /* reserved polarity bit 15 */
+    CHECK_RESULT(request_raw(PROTO_MSG_CONFIG_SET, b, n), PROTO_ERR_CONFIG, 0);
+    c.trig_pulse_us = 0;
+    CHECK_RESULT(fw_config_set(&cl, &c), PROTO_ERR_CONFIG, 30);
+    CHECK_RESULT(fw_upload(&cl, s, (uint16_t)(info.max_steps + 1), PROTO_MODE_MASTER, 1, 0),
+                 PROTO_ERR_SEQ_TOO_LONG, info.max_steps);
+}
+
+/* B.5: the device's own defaults run in master mode; the dead-time floor is INFO notice_us and
+ * a dead time below it is refused with CONFIG, detail 16 (PROTOCOL.md §4.5). */
+static proto_config_t defaults;
+static bool have_defaults;
+
+static void sc_defaults(void) {
+    CHECK(have_defaults, "no CONFIG_GET at connect");
+    CHECK(info.notice_us > 0, "INFO notice_us is 0");
+    CHECK(defaults.dead_time_us >= info.notice_us, "default dead time %u < notice %u",
+          defaults.dead_time_us, info.notice_us);
+    configure(&defaults);
+    static proto_step_t s[16];
+    uint32_t exposure = defaults.min_exposure_us < 100 ? 100 : defaults.min_exposure_us;
+    uint32_t period = defaults.settle_us + exposure + defaults.dead_time_us;
+    if (period < defaults.settle_us + defaults.trig_pulse_us + defaults.dead_time_us)
+        period = defaults.settle_us + defaults.trig_pulse_us + defaults.dead_time_us;
+    for (unsigned i = 0; i < 16; i++)
+        s[i] = (proto_step_t){
+            .pattern = (uint16_t)i, .flags = ALL, .exposure_us = exposure, .period_us = period};
+    const unsigned loops = 4;
+    CHECK_RESULT(fw_upload(&cl, s, 16, PROTO_MODE_MASTER, loops, 0), PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 20000) == 1, "no SEQ_DONE");
+    CHECK(cl.done_msg.reason == PROTO_OK, "defaults: run ended with %u (%s)", cl.done_msg.reason,
+          proto_status_str((proto_status_t)cl.done_msg.reason));
+    unsigned late = 0, late_first = 0;
+    for (uint64_t i = 0; i < cl.events_n; i++)
+        if (events[i].flags & PROTO_EVT_LATE) {
+            late++;
+            late_first += i < 16;
+        }
+    CHECK(cl.events_n == 16u * loops, "defaults: %llu records", (unsigned long long)cl.events_n);
+    /* B.4: the first steps are as robust as the rest (reported per run, asserted on QEMU and in
+     * virtual time; the real-time sim on a loaded host may be preempted for milliseconds) */
+    printf("fw_conformance: defaults run: %u of %u steps LATE (%u in the first loop)\n", late,
+           16u * loops, late_first);
+    if (virtual_time || !target_sim)
+        CHECK(late == 0, "defaults: %u steps LATE (%u in the first loop)", late, late_first);
+    /* below the notice: refused at commit with the documented status and detail */
+    proto_config_t c = defaults;
+    c.dead_time_us = info.notice_us - 1;
+    configure(&c);
+    CHECK_RESULT(fw_upload(&cl, s, 16, PROTO_MODE_MASTER, 1, 0), PROTO_ERR_CONFIG, 16);
+    configure(&defaults);
+}
+
 static void sc_malformed(void) {
     static uint8_t fr[PROTO_MAX_ENCODED_FRAME + 64];
     size_t n = 0;
@@ -406,23 +687,20 @@ static void sc_malformed(void) {
     wait_error(3000);
     CHECK(cl.last_error.status == PROTO_ERR_VERSION && cl.last_error.ref_seq == 501,
           "version: status %u ref_seq %u", cl.last_error.status, cl.last_error.ref_seq);
+    CHECK(cl.last_error.detail == 7, "version: detail %u, want the frame's version 7",
+          cl.last_error.detail);
     h.version = PROTO_VERSION;
     h.type = 0x6E;
     h.seq = 502;
-    fw_send_hdr(&cl, &h, NULL, 0);
-    int got = 0;
-    for (int i = 0; i < 20 && !got; i++)
-        if (fw_recv(&cl, &f, 1000) == 1 && f.h.type == PROTO_MSG_ERROR && f.h.seq == 502)
-            got = 1;
-    CHECK(got && fw_result(&f).status == PROTO_ERR_UNKNOWN_TYPE, "unknown type not answered");
+    proto_error_t e;
+    CHECK(send_for_error(&h, NULL, 0, &e) && e.status == PROTO_ERR_UNKNOWN_TYPE &&
+              e.ref_type == 0x6E,
+          "unknown type not answered (status %u)", e.status);
     h.type = PROTO_MSG_EVENT;
     h.seq = 503;
-    fw_send_hdr(&cl, &h, NULL, 0);
-    got = 0;
-    for (int i = 0; i < 20 && !got; i++)
-        if (fw_recv(&cl, &f, 1000) == 1 && f.h.type == PROTO_MSG_ERROR && f.h.seq == 503)
-            got = 1;
-    CHECK(got && fw_result(&f).status == PROTO_ERR_DIRECTION, "direction not answered");
+    CHECK(send_for_error(&h, NULL, 0, &e) && e.status == PROTO_ERR_DIRECTION,
+          "direction not answered (status %u)", e.status);
+    (void)f;
     /* and the link still works */
     CHECK_RESULT(fw_hello(&cl, NULL), PROTO_OK, 0);
 }
@@ -449,6 +727,31 @@ static void sc_silence(void) {
     CHECK_RESULT(fw_simple(&cl, PROTO_MSG_STOP), PROTO_OK, 0);
     fw_status(&cl, &st);
     CHECK(st.state == PROTO_STATE_ARMED, "state %u after STOP", st.state);
+    c.link_timeout_ms = 0;
+    configure(&c);
+}
+
+/* B.6: host slack well inside link_timeout_ms never trips it, even in virtual time (whose clock
+ * may run many times faster than the host's): 150 ms pauses under a 300 ms limit. */
+static void sc_host_slack(void) {
+    proto_config_t c = base_config();
+    c.link_timeout_ms = 300;
+    configure(&c);
+    static proto_step_t s[8];
+    fill_steps(s, 8, ALL);
+    CHECK_RESULT(fw_upload(&cl, s, 8, PROTO_MODE_MASTER, 0, 0), PROTO_OK, 0);
+    fw_reset_collect(&cl);
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_START), PROTO_OK, 0);
+    for (int i = 0; i < 5; i++) {
+        usleep(150 * 1000);
+        proto_status_report_t st;
+        CHECK_RESULT(fw_status(&cl, &st), PROTO_OK, 0);
+        CHECK(st.state == PROTO_STATE_RUNNING, "after %d x 150 ms of host slack: state %u fault %u",
+              i + 1, st.state, st.fault);
+    }
+    CHECK_RESULT(fw_simple(&cl, PROTO_MSG_STOP), PROTO_OK, 0);
+    CHECK(fw_wait_done(&cl, 5000) == 1 && cl.done_msg.reason == PROTO_OK, "SEQ_DONE reason %u",
+          cl.done_msg.reason);
     c.link_timeout_ms = 0;
     configure(&c);
 }
@@ -790,6 +1093,8 @@ int main(int argc, char **argv) {
         fprintf(stderr, "fw_conformance: HELLO failed, stopping\n");
         return 1;
     }
+    /* The device's own configuration before anything changes it (its defaults when fresh). */
+    have_defaults = fw_config_get(&cl, &defaults).status == PROTO_OK;
     bool sim_only = strcmp(scenario, "basic") != 0;
     if (sim_only && !target_sim) {
         printf("fw_conformance: scenario %s needs the simulator: skipped on qemu\n", scenario);
@@ -811,7 +1116,12 @@ int main(int argc, char **argv) {
             sc_wait_vsync();
         sc_busy_and_stop();
         sc_malformed();
+        sc_oversize();
+        sc_message_table();
+        sc_field_offsets();
+        sc_defaults();
         sc_silence();
+        sc_host_slack();
         sc_disconnect();
     } else if (!strcmp(scenario, "strobe-drop")) {
         sc_strobe_drop();

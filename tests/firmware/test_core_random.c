@@ -155,8 +155,12 @@ static void test_random_requests(void **state) {
         }
         fake_frame_t f;
         while (fake_next_frame(&f)) {
+            proto_error_t e;
             if (f.h.flags & PROTO_FLAG_RESPONSE)
                 responses++;
+            else if (f.h.type == PROTO_MSG_ERROR &&
+                     proto_error_decode(f.payload, f.len, &e) == PROTO_OK && e.ref_seq != 0xFFFF)
+                responses++; /* a request the device refused to read, named by its seq */
         }
         assert_int_not_equal(g_core.fault, PROTO_ERR_INTERNAL);
         assert_true(g_core.tx_dropped == 0);

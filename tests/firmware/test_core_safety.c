@@ -207,10 +207,12 @@ static void test_malformed_frames(void **state) {
     send_raw(fr, n);
     fake_frame_t f;
     assert_true(fake_next_of(PROTO_MSG_ERROR, &f));
-    assert_int_equal(f.h.seq, 41);
-    assert_true(f.h.flags & PROTO_FLAG_RESPONSE);
+    /* every ERROR is unsolicited with the running seq; ref_seq names the request */
+    assert_true(f.h.flags & PROTO_FLAG_UNSOLICITED);
+    assert_false(f.h.flags & PROTO_FLAG_RESPONSE);
     proto_error_decode(f.payload, f.len, &e);
     assert_int_equal(e.status, PROTO_ERR_UNKNOWN_TYPE);
+    assert_int_equal(e.ref_seq, 41);
     assert_int_equal(e.ref_type, 0x77);
     /* a device-only message, and a response, sent to the device */
     fake_drain();
@@ -228,11 +230,13 @@ static void test_bad_lengths_and_fields(void **state) {
     (void)state;
     uint8_t junk[64];
     memset(junk, 0, sizeof junk);
-    assert_int_equal(fake_call(PROTO_MSG_START, junk, 1).status, PROTO_ERR_LENGTH);
-    assert_int_equal(fake_call(PROTO_MSG_STOP, junk, 3).status, PROTO_ERR_LENGTH);
-    assert_int_equal(fake_call(PROTO_MSG_STATUS, junk, 2).status, PROTO_ERR_LENGTH);
-    assert_int_equal(fake_call(PROTO_MSG_CONFIG_GET, junk, 2).status, PROTO_ERR_LENGTH);
+    /* bytes past a fixed-size payload are a later revision's fields: ignored by every type */
+    assert_int_equal(fake_call(PROTO_MSG_START, junk, 1).status, PROTO_ERR_NOT_READY);
+    assert_int_equal(fake_call(PROTO_MSG_STOP, junk, 3).status, PROTO_OK);
+    assert_int_equal(fake_call(PROTO_MSG_STATUS, junk, 2).status, PROTO_OK);
+    assert_int_equal(fake_call(PROTO_MSG_CONFIG_GET, junk, 2).status, PROTO_OK);
     assert_int_equal(fake_call(PROTO_MSG_PING, junk, 3).status, PROTO_ERR_LENGTH);
+    assert_int_equal(fake_call(PROTO_MSG_PING, junk, 3).detail, PROTO_PING_SIZE);
     assert_int_equal(fake_call(PROTO_MSG_HELLO, junk, 1).status, PROTO_ERR_LENGTH);
     assert_int_equal(fake_call(PROTO_MSG_CONFIG_SET, junk, 31).status, PROTO_ERR_LENGTH);
     assert_int_equal(fake_call(PROTO_MSG_SEQ_COMMIT, junk, 3).status, PROTO_ERR_LENGTH);

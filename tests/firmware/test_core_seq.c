@@ -69,7 +69,7 @@ static void test_bad_mode(void **state) {
 static void test_short_begin(void **state) {
     (void)state;
     uint8_t raw[3] = {4, 0, 0};
-    expect(fake_call(PROTO_MSG_SEQ_BEGIN, raw, sizeof raw), PROTO_ERR_LENGTH, 0);
+    expect(fake_call(PROTO_MSG_SEQ_BEGIN, raw, sizeof raw), PROTO_ERR_LENGTH, PROTO_SEQ_BEGIN_SIZE);
 }
 
 static void test_chunk_without_begin(void **state) {
@@ -153,7 +153,9 @@ static void test_reserved_step_flags(void **state) {
     size_t n = 0;
     proto_seq_chunk_encode(0, steps, 2, raw, sizeof raw, &n);
     raw[PROTO_CHUNK_HEADER_SIZE + PROTO_STEP_SIZE + 2] = 0x80; /* step 1: reserved flag */
-    expect(fake_call(PROTO_MSG_SEQ_CHUNK, raw, n), PROTO_ERR_FIELD, 0);
+    /* detail: the offset of step 1's flags in the payload */
+    expect(fake_call(PROTO_MSG_SEQ_CHUNK, raw, n), PROTO_ERR_FIELD,
+           PROTO_CHUNK_HEADER_SIZE + PROTO_STEP_SIZE + 2);
 }
 
 static void test_inconsistent_flags(void **state) {

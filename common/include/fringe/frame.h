@@ -4,8 +4,9 @@
  *
  * The CRC-32C (little-endian) covers header and payload. A leading 0x00 is allowed (and sent by
  * hosts on connect) so that a receiver resynchronises; empty frames are ignored.
- * The decoder takes one byte at a time and reports a frame, a CRC error, a frame too big for its
- * buffer, a truncated frame, or bad COBS, and always resynchronises on the next delimiter. */
+ * The decoder takes one byte at a time and reports a frame, a CRC error, a frame too big (for its
+ * buffer, or over PROTO_MAX_PAYLOAD), a truncated frame, or bad COBS, and always resynchronises
+ * on the next delimiter. It never delivers a payload over PROTO_MAX_PAYLOAD bytes. */
 #ifndef FRINGE_FRAME_H
 #define FRINGE_FRAME_H
 
@@ -55,7 +56,8 @@ typedef enum {
     PROTO_RX_NONE = 0,  /* byte consumed, no complete frame yet */
     PROTO_RX_FRAME,     /* a valid frame: see proto_decoder_header()/payload() */
     PROTO_RX_CRC_ERROR, /* delimiter reached, CRC mismatch */
-    PROTO_RX_TOO_BIG,   /* delimiter reached after more bytes than the buffer holds */
+    PROTO_RX_TOO_BIG,   /* more bytes than the buffer holds, or (CRC good) a length field or
+                           payload over PROTO_MAX_PAYLOAD */
     PROTO_RX_TRUNCATED, /* shorter than header + CRC, or than the header's length says */
     PROTO_RX_BAD_COBS,  /* invalid COBS block */
     PROTO_RX_LENGTH,    /* longer than the header's length says */
@@ -68,7 +70,8 @@ typedef struct {
     size_t fill;
     bool overflow;
     proto_header_t header;
-    size_t frame_len; /* decoded bytes of the last frame */
+    size_t frame_len;  /* decoded bytes of the last frame */
+    bool header_valid; /* the last frame's CRC was good: its header is trustworthy */
     /* Counters since init; never reset by the decoder itself. */
     uint32_t frames, crc_errors, too_big, truncated, bad_cobs, bad_length, bad_version;
 } proto_decoder_t;
@@ -78,7 +81,11 @@ void proto_decoder_init(proto_decoder_t *d, uint8_t *buf, size_t cap);
 /* Drops any partial frame (e.g. on reconnect). */
 void proto_decoder_reset(proto_decoder_t *d);
 proto_rx_t proto_decoder_push(proto_decoder_t *d, uint8_t byte);
-/* Valid after PROTO_RX_FRAME or PROTO_RX_VERSION, until the next push. */
+/* True after a frame whose CRC was good, whatever came after (FRAME, VERSION, TOO_BIG over
+ * PROTO_MAX_PAYLOAD, TRUNCATED or LENGTH against the length field): proto_decoder_header() is
+ * then the frame's header, and an ERROR about it carries its seq and type. Until the next push. */
+bool proto_decoder_header_valid(const proto_decoder_t *d);
+/* Valid while proto_decoder_header_valid(), until the next push. */
 const proto_header_t *proto_decoder_header(const proto_decoder_t *d);
 const uint8_t *proto_decoder_payload(const proto_decoder_t *d);
 /* Maps a receive error to the status code sent back in an ERROR message. */

@@ -5,9 +5,11 @@
  * Every encode function writes a payload into a caller buffer and returns PROTO_OK or
  * PROTO_ERR_BUFFER (or PROTO_ERR_FIELD for a value it refuses to put on the wire).
  * Every decode function reads a payload of `len` bytes and returns PROTO_OK, PROTO_ERR_LENGTH
- * (too short, or inconsistent with a count) or PROTO_ERR_FIELD (a value outside its domain).
- * Fixed-size payloads may be longer than their version-1 size: the extra bytes are fields of a
- * later minor revision and are ignored (see "Compatibility" in PROTOCOL.md). */
+ * (too short, or inconsistent with a count) or a field status (a value outside its domain);
+ * the decoders of requests and device messages run proto_check_<NAME>() first, which also
+ * names the offending field's offset. Fixed-size payloads may be longer than their version-1
+ * size: the extra bytes are fields of a later minor revision and are ignored (see
+ * "Compatibility" in PROTOCOL.md). */
 #ifndef FRINGE_PROTO_H
 #define FRINGE_PROTO_H
 
@@ -22,27 +24,84 @@
 extern "C" {
 #endif
 
-/* Message types. A response has the request's type with PROTO_FLAG_RESPONSE. */
+/* ---- Message types ----
+ * The single list of message types: X(NAME, code, layout, size, elem, max_elems, response).
+ *   layout   FIXED: `size` bytes; a longer payload is a later minor revision and the bytes past
+ *                   `size` are ignored (one rule for every fixed-size type, applied by
+ *                   proto_msg_check(), never by a handler).
+ *            ARRAY: `size` header bytes, then exactly count * `elem` bytes (count 1..max_elems).
+ *            TEXT:  `size` header bytes, then 0..max_elems bytes of text.
+ *   response payload size of the successful response (requests only; a refused request is
+ *            answered with the 4-byte result alone).
+ * PROTO_REQUESTS go host -> device, PROTO_DEVICE_MESSAGES device -> host (unsolicited). They
+ * generate proto_type_t, the names, the direction, the sizes, the per-type payload check
+ * (proto_check_<NAME>, which every entry must define) and the firmware's dispatch, so a type
+ * cannot be listed without all of them. PROTOCOL.md §4.0 is the same table (tests/common/
+ * test_spec.c compares the two). */
+/* clang-format off */
+#define PROTO_REQUESTS(X)                                                                          \
+    X(HELLO,       0x01, FIXED, PROTO_HELLO_SIZE,        0,                0,  PROTO_INFO_SIZE)    \
+    X(PING,        0x02, FIXED, PROTO_PING_SIZE,         0,                0,  PROTO_PONG_SIZE)    \
+    X(SEQ_BEGIN,   0x03, FIXED, PROTO_SEQ_BEGIN_SIZE,    0,                0,  PROTO_RESULT_SIZE)  \
+    X(SEQ_CHUNK,   0x04, ARRAY, PROTO_CHUNK_HEADER_SIZE, PROTO_STEP_SIZE,  PROTO_MAX_CHUNK_STEPS, PROTO_RESULT_SIZE) \
+    X(SEQ_COMMIT,  0x05, FIXED, PROTO_SEQ_COMMIT_SIZE,   0,                0,  PROTO_RESULT_SIZE)  \
+    X(START,       0x06, FIXED, 0,                       0,                0,  PROTO_RESULT_SIZE)  \
+    X(STOP,        0x07, FIXED, 0,                       0,                0,  PROTO_RESULT_SIZE)  \
+    X(STATUS,      0x08, FIXED, 0,                       0,                0,  PROTO_STATUS_REPORT_SIZE) \
+    X(CONFIG_SET,  0x0D, FIXED, PROTO_CONFIG_SIZE,       0,                0,  PROTO_RESULT_SIZE)  \
+    X(CONFIG_GET,  0x0E, FIXED, 0,                       0,                0,  PROTO_CONFIG_RESP_SIZE) \
+    X(REBOOT_BOOT, 0x0F, FIXED, PROTO_REBOOT_SIZE,       0,                0,  PROTO_RESULT_SIZE)
+#define PROTO_DEVICE_MESSAGES(X)                                                                   \
+    X(EVENT,       0x09, ARRAY, PROTO_EVENT_HEADER_SIZE, PROTO_EVENT_SIZE, PROTO_MAX_EVENTS_PER_BATCH, 0) \
+    X(EVENT_LOSS,  0x0A, FIXED, PROTO_EVENT_LOSS_SIZE,   0,                0,   0)                 \
+    X(LOG,         0x0B, TEXT,  PROTO_LOG_HEADER_SIZE,   1,                PROTO_LOG_MAX_TEXT, 0) \
+    X(ERROR,       0x0C, FIXED, PROTO_ERROR_SIZE,        0,                0,   0)                 \
+    X(SEQ_DONE,    0x10, FIXED, PROTO_SEQ_DONE_SIZE,     0,                0,   0)
+/* clang-format on */
+#define PROTO_MESSAGES(X) PROTO_REQUESTS(X) PROTO_DEVICE_MESSAGES(X)
+
 typedef enum {
-    PROTO_MSG_HELLO = 0x01,       /* host -> dev; response INFO */
-    PROTO_MSG_PING = 0x02,        /* host -> dev; response PONG (token + device time) */
-    PROTO_MSG_SEQ_BEGIN = 0x03,   /* host -> dev; response RESULT */
-    PROTO_MSG_SEQ_CHUNK = 0x04,   /* host -> dev; response RESULT (detail: failing step) */
-    PROTO_MSG_SEQ_COMMIT = 0x05,  /* host -> dev; response RESULT (detail: failing step) */
-    PROTO_MSG_START = 0x06,       /* host -> dev; response RESULT */
-    PROTO_MSG_STOP = 0x07,        /* host -> dev; response RESULT */
-    PROTO_MSG_STATUS = 0x08,      /* host -> dev; response STATUS report */
-    PROTO_MSG_EVENT = 0x09,       /* dev -> host, unsolicited: batch of trigger records */
-    PROTO_MSG_EVENT_LOSS = 0x0A,  /* dev -> host, unsolicited: records dropped */
-    PROTO_MSG_LOG = 0x0B,         /* dev -> host, unsolicited: text */
-    PROTO_MSG_ERROR = 0x0C,       /* dev -> host: a frame could not be processed, or a fault */
-    PROTO_MSG_CONFIG_SET = 0x0D,  /* host -> dev; response RESULT (detail: field offset) */
-    PROTO_MSG_CONFIG_GET = 0x0E,  /* host -> dev; response CONFIG */
-    PROTO_MSG_REBOOT_BOOT = 0x0F, /* host -> dev; response RESULT, then reset into bootloader */
-    PROTO_MSG_SEQ_DONE = 0x10     /* dev -> host, unsolicited: the sequence ended (reason) */
+#define PROTO_X_MSG_ENUM(name, code, layout, size, elem, max_elems, response)                      \
+    PROTO_MSG_##name = code,
+    PROTO_MESSAGES(PROTO_X_MSG_ENUM)
+#undef PROTO_X_MSG_ENUM
 } proto_type_t;
 
+/* Highest type code in the list (tables indexed by type use PROTO_MSG_MAX + 1 entries). */
 #define PROTO_MSG_MAX 0x10u
+
+typedef enum { PROTO_DIR_REQUEST = 1, PROTO_DIR_DEVICE = 2 } proto_dir_t;
+typedef enum { PROTO_LAYOUT_FIXED = 0, PROTO_LAYOUT_ARRAY, PROTO_LAYOUT_TEXT } proto_layout_t;
+
+/* Checks a payload of `len` bytes of one type, field by field in the order of its layout, and
+ * returns PROTO_OK or the first failure: PROTO_ERR_LENGTH (*detail = the length the type needs),
+ * or the field's status (PROTO_ERR_FIELD, PROTO_ERR_MODE, PROTO_ERR_CONFIG) with *detail = the
+ * byte offset of the offending field in the payload. */
+typedef proto_status_t (*proto_check_fn)(const uint8_t *p, size_t len, uint16_t *detail);
+
+typedef struct {
+    uint8_t type;
+    const char *name; /* "HELLO" */
+    proto_dir_t dir;
+    proto_layout_t layout;
+    uint16_t size;      /* FIXED: payload size; ARRAY / TEXT: header size */
+    uint16_t elem;      /* ARRAY: element size; TEXT: 1 */
+    uint16_t max_elems; /* ARRAY: most elements; TEXT: most text bytes */
+    uint16_t response;  /* requests: size of the successful response payload */
+    proto_check_fn check;
+} proto_msg_info_t;
+
+#define PROTO_X_MSG_CHECK(name, code, layout, size, elem, max_elems, response)                     \
+    proto_status_t proto_check_##name(const uint8_t *p, size_t len, uint16_t *detail);
+PROTO_MESSAGES(PROTO_X_MSG_CHECK)
+#undef PROTO_X_MSG_CHECK
+
+/* The list's entry for `type`, NULL when the type is unknown. */
+const proto_msg_info_t *proto_msg_info(uint8_t type);
+/* Entries of the list in code order (for tests and tools): *count receives their number. */
+const proto_msg_info_t *proto_msg_table(size_t *count);
+/* proto_msg_info(type)->check, or PROTO_ERR_UNKNOWN_TYPE (detail 0). */
+proto_status_t proto_msg_check(uint8_t type, const uint8_t *p, size_t len, uint16_t *detail);
 
 /* True for types a host sends (requests). */
 bool proto_type_is_request(uint8_t type);
@@ -107,8 +166,13 @@ typedef struct {
     uint16_t event_capacity;
     uint16_t reset_cause; /* proto_status_t of the last reset: 0, WATCHDOG, ... */
     uint32_t min_exposure_us, max_exposure_us;
+    /* How far ahead (us) the device programs the lines of a master-mode step: dead_time_us
+     * must be at least this in master mode (SEQ_COMMIT / START answer CONFIG, detail 16).
+     * Appended in revision 1.1; 0 when an older device sent the 64-byte INFO. */
+    uint32_t notice_us;
 } proto_info_t;
-#define PROTO_INFO_SIZE 64u
+#define PROTO_INFO_SIZE 68u
+#define PROTO_INFO_SIZE_1_0 64u /* INFO of revision 1.0 (no notice_us) */
 proto_status_t proto_info_encode(const proto_info_t *m, uint8_t *buf, size_t cap, size_t *len);
 proto_status_t proto_info_decode(const uint8_t *p, size_t len, proto_info_t *m);
 
@@ -165,7 +229,7 @@ typedef struct {
 } proto_seq_chunk_t;
 proto_status_t proto_seq_chunk_encode(uint16_t first_step, const proto_step_t *steps,
                                       uint16_t count, uint8_t *buf, size_t cap, size_t *len);
-/* Checks the count against the length and every step's flags for reserved bits. */
+/* proto_check_SEQ_CHUNK(): the count against the length, every step's flags for reserved bits. */
 proto_status_t proto_seq_chunk_decode(const uint8_t *p, size_t len, proto_seq_chunk_t *m);
 void proto_chunk_step(const proto_seq_chunk_t *m, uint16_t i, proto_step_t *out);
 

@@ -153,6 +153,14 @@ static void drop_client(void) {
     }
 }
 
+/* When the host last sent bytes (ticks of each clock): see pace_virtual_time(). */
+static uint64_t rx_wall = 0, rx_virt = 0;
+
+static void note_host_rx(void) {
+    rx_wall = sim_wall_now();
+    rx_virt = sim_now();
+}
+
 /* Accepts clients, reads input, reports writability. Waits up to `timeout_us` (< 0: blocks). */
 static void service_io_us(int64_t timeout_us) {
     struct pollfd p[5];
@@ -200,17 +208,20 @@ static void service_io_us(int64_t timeout_us) {
         if (p[i_client].revents & (POLLIN | POLLHUP | POLLERR)) {
             uint8_t buf[4096];
             ssize_t got = recv(client_fd, buf, sizeof buf, MSG_DONTWAIT);
-            if (got > 0)
+            if (got > 0) {
+                note_host_rx();
                 sim_link_rx(buf, (size_t)got);
-            else if (got == 0 || (errno != EAGAIN && errno != EINTR))
+            } else if (got == 0 || (errno != EAGAIN && errno != EINTR))
                 drop_client();
         }
     }
     if (i_pty >= 0 && (p[i_pty].revents & POLLIN)) {
         uint8_t buf[4096];
         ssize_t got = read(pty_fd, buf, sizeof buf);
-        if (got > 0)
+        if (got > 0) {
+            note_host_rx();
             sim_link_rx(buf, (size_t)got);
+        }
     }
     if (i_bench >= 0 && (p[i_bench].revents & POLLIN)) {
         int fd = accept4(bench_listen_fd, NULL, NULL, SOCK_CLOEXEC);
@@ -220,6 +231,26 @@ static void service_io_us(int64_t timeout_us) {
             sim_bench_fd_set(fd);
         }
     }
+}
+
+/* Virtual time and the host link (PROTOCOL.md §4.13, link_timeout_ms): while link silence can
+ * end a run, the virtual clock may run at most VT_HOST_SLACK_US ahead of the host's own time
+ * since the last byte it sent, so a timeout of T fires only after at least T - 20 ms of real
+ * host silence, however fast the simulation runs. Without an armed link limit it runs free. */
+#define VT_HOST_SLACK_US 20000u
+
+/* Returns true when `next` is beyond what the host's clock allows yet (after waiting a little
+ * for it, and for host input); false when the clock may advance to `next`. */
+static bool pace_virtual_time(uint64_t next) {
+    if (!core_link_watch_armed())
+        return false;
+    uint64_t slack = (uint64_t)VT_HOST_SLACK_US * sim_opt.tick_hz / 1000000u;
+    uint64_t allowed = rx_virt + slack + (sim_wall_now() - rx_wall);
+    if (next <= allowed)
+        return false;
+    uint64_t wait_us = (next - allowed) * 1000000u / sim_opt.tick_hz;
+    service_io_us((int64_t)(wait_us < 1000u ? wait_us + 1u : 1000u));
+    return true;
 }
 
 static void service_io(int timeout_ms) {
@@ -539,6 +570,8 @@ int main(int argc, char **argv) {
             }
             uint64_t next;
             bool have = sim_next_event(&next);
+            if (have && !stalled() && pace_virtual_time(next))
+                continue; /* waited for the host clock (and looked at the host meanwhile) */
             if (stalled()) {
                 uint64_t end = stall_end();
                 if (!have || next > end)
