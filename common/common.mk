@@ -39,7 +39,8 @@ COMMON_TEST_SRCS := $(wildcard tests/common/test_*.c)
 COMMON_TEST_BINS := $(patsubst tests/common/%.c,$(BUILD)/tests/common/%,$(COMMON_TEST_SRCS))
 COMMON_TEST_SAN  := $(patsubst tests/common/%.c,$(BUILD)/tests/common-san/%_san,$(COMMON_TEST_SRCS))
 COMMON_TEST_CFLAGS := -std=c11 -Wall -Wextra -Werror -Wshadow -g $(COMMON_INC) -Itests \
-                      -DFRINGE_VECTOR_DIR=\"$(CURDIR)/tests/vectors\"
+                      -DFRINGE_VECTOR_DIR=\"$(CURDIR)/tests/vectors\" \
+                      -DFRINGE_SPEC_FILE=\"$(CURDIR)/common/PROTOCOL.md\"
 
 $(BUILD)/tests/common/%: tests/common/%.c tests/common/vectors.h $(COMMON_HOST_LIB)
 	@mkdir -p $(@D)
