@@ -215,6 +215,46 @@ static void length_field_mismatch(void **state) {
     assert_int_equal(proto_rx_status(PROTO_RX_LENGTH), PROTO_ERR_LENGTH);
 }
 
+/* The protocol's 1024-byte limit holds whatever the decoder buffer could take: a length field
+ * over 1024, or more than 1024 payload bytes, is TOO_BIG with the (CRC-vouched) header readable;
+ * 1024 is a frame. Also: the header is trustworthy exactly when the CRC was good. */
+static void payload_over_1024_refused(void **state) {
+    (void)state;
+    static uint8_t p[PROTO_MAX_PAYLOAD + 4], f[PROTO_MAX_ENCODED_FRAME + 64];
+    static uint8_t big[2 * PROTO_MAX_ENCODED_FRAME];
+    memset(p, 0x42, sizeof p);
+    const struct {
+        uint16_t length;
+        size_t bytes;
+        proto_rx_t want;
+    } cases[] = {{1025, 1025, PROTO_RX_TOO_BIG}, {1026, 1026, PROTO_RX_TOO_BIG},
+                 {1025, 1024, PROTO_RX_TOO_BIG}, {1024, 1025, PROTO_RX_TOO_BIG},
+                 {0xFFFF, 0, PROTO_RX_TOO_BIG},  {1024, 1024, PROTO_RX_FRAME},
+                 {1023, 1024, PROTO_RX_LENGTH},  {1024, 1023, PROTO_RX_TRUNCATED}};
+    for (unsigned i = 0; i < sizeof cases / sizeof cases[0]; i++) {
+        /* a buffer much larger than any frame: only the protocol limit can refuse */
+        proto_decoder_t d;
+        proto_decoder_init(&d, big, sizeof big);
+        uint8_t h[8] = {
+            1, 2, (uint8_t)i, 0x7, 0, 0, (uint8_t)cases[i].length, (uint8_t)(cases[i].length >> 8)};
+        size_t n = raw_frame(h, p, cases[i].bytes, f, sizeof f);
+        assert_int_equal(push_all(&d, f, n, NULL), cases[i].want);
+        assert_true(proto_decoder_header_valid(&d));
+        assert_int_equal(proto_decoder_header(&d)->seq, 0x0700 + i);
+        if (cases[i].want == PROTO_RX_FRAME)
+            assert_int_equal(proto_decoder_header(&d)->length, 1024);
+    }
+    assert_int_equal(proto_rx_status(PROTO_RX_TOO_BIG), PROTO_ERR_TOO_BIG);
+    /* a CRC error leaves no trustworthy header, even a complete one */
+    proto_decoder_t d;
+    proto_decoder_init(&d, rxbuf, sizeof rxbuf);
+    uint8_t h[8] = {1, 2, 9, 9, 0, 0, 4, 0};
+    size_t n = raw_frame(h, p, 4, f, sizeof f);
+    f[3] ^= 0x01;
+    assert_int_equal(push_all(&d, f, n, NULL), PROTO_RX_CRC_ERROR);
+    assert_false(proto_decoder_header_valid(&d));
+}
+
 static void wrong_version(void **state) {
     (void)state;
     uint8_t f[64];
@@ -348,6 +388,7 @@ int main(void) {
         cmocka_unit_test(crc_error_then_recovers),
         cmocka_unit_test(truncated_frames),
         cmocka_unit_test(length_field_mismatch),
+        cmocka_unit_test(payload_over_1024_refused),
         cmocka_unit_test(wrong_version),
         cmocka_unit_test(bad_cobs),
         cmocka_unit_test(delimiters_and_garbage_resync),

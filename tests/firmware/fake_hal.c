@@ -88,6 +88,10 @@ hal_status_t hal_pulse_schedule(hal_line_t line, uint64_t start, uint32_t width)
         return HAL_ERR_ARG;
     if (width == 0)
         return HAL_ERR_ARG;
+    if (fake.slow_calls) {
+        fake.slow_calls--;
+        fake.now += fake.slow_cost;
+    }
     if (fake.late_next && line == fake.late_line) {
         fake.late_next--;
         fake.now += 20;

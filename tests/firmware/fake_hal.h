@@ -37,6 +37,10 @@ typedef struct {
      * further on and are refused as late */
     unsigned late_next;
     hal_line_t late_line;
+    /* a slow core (an emulator running code for the first time): each of the next `slow_calls`
+     * pulse requests finds the clock `slow_cost` ticks further on */
+    unsigned slow_calls;
+    uint32_t slow_cost;
     uint64_t last_idle_at;
     bool capture[HAL_LINE_COUNT];
     uint32_t polarity;

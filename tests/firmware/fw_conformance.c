@@ -6,7 +6,10 @@
  * scenarios that need the simulator's clock or fault options are skipped on --target qemu.
  *
  *   fw_conformance --connect PATH [--target sim|qemu] [--scenario NAME] [--verbose]
- *                  [--bench-socket PATH]
+ *                  [--bench-socket PATH] [--late-allowed]
+ *
+ * LATE steps fail the run in virtual time and on QEMU (whose clock the wrapper ties to executed
+ * instructions); --late-allowed reports them only (a real-time target on a loaded host).
  *
  * Scenarios: basic (default), strobe-drop, loss, watchdog, slave, corrupt, timing-master,
  * timing-master-inverted, timing-slave, bench (reads the sim's --bench-socket stream),
@@ -32,6 +35,7 @@
 static fw_client_t cl;
 static const char *sock_path, *bench_path;
 static bool target_sim = true;
+static bool late_allowed; /* --late-allowed: a real-time target on a loaded host */
 static bool virtual_time;
 static unsigned checks, failures;
 static proto_info_t info;
@@ -293,8 +297,8 @@ static void sc_run(void) {
     }
     CHECK(bad_order == 0, "%u records out of order", bad_order);
     CHECK(bad_dt == 0, "%u trigger intervals differ from the period", bad_dt);
-    if (virtual_time)
-        CHECK(late == 0, "%u steps late in virtual time", late);
+    if (virtual_time || (!target_sim && !late_allowed))
+        CHECK(late == 0, "%u steps late", late);
     if (target_sim)
         CHECK(unconfirmed == 0, "%u exposures unconfirmed by the simulated camera", unconfirmed);
     expect_idle_ok();
@@ -640,7 +644,7 @@ static void sc_defaults(void) {
      * virtual time; the real-time sim on a loaded host may be preempted for milliseconds) */
     printf("fw_conformance: defaults run: %u of %u steps LATE (%u in the first loop)\n", late,
            16u * loops, late_first);
-    if (virtual_time || !target_sim)
+    if (virtual_time || (!target_sim && !late_allowed))
         CHECK(late == 0, "defaults: %u steps LATE (%u in the first loop)", late, late_first);
     /* below the notice: refused at commit with the documented status and detail */
     proto_config_t c = defaults;
@@ -1056,12 +1060,14 @@ int main(int argc, char **argv) {
             bench_path = argv[++i];
         } else if (!strcmp(argv[i], "--scenario") && i + 1 < argc) {
             scenario = argv[++i];
+        } else if (!strcmp(argv[i], "--late-allowed")) {
+            late_allowed = true;
         } else if (!strcmp(argv[i], "--verbose")) {
             cl.verbose = true;
         } else {
             fprintf(stderr,
                     "usage: fw_conformance --connect PATH [--target sim|qemu] [--scenario NAME] "
-                    "[--bench-socket PATH] [--verbose]\n"
+                    "[--bench-socket PATH] [--late-allowed] [--verbose]\n"
                     "scenarios: basic strobe-drop loss watchdog slave corrupt timing-master "
                     "timing-master-inverted timing-slave bench persist-set persist-check\n");
             return 2;
@@ -1087,6 +1093,10 @@ int main(int argc, char **argv) {
         printf("fw_conformance corrupt: %u checks, %u failed\n", checks, failures);
         fw_close(&cl);
         return failures ? 1 : 0;
+    }
+    /* A device that has just booted may not have heard the first bytes: wait until it answers
+     * (not counted as checks), then run the checks. */
+    for (int i = 0; i < 10 && fw_hello(&cl, NULL).status != PROTO_OK; i++) {
     }
     sc_hello();
     if (failures) {

@@ -303,6 +303,42 @@ static void test_preempted_later_pulse_is_overrun(void **state) {
     assert_int_equal(rx.last_error.status, PROTO_ERR_OVERRUN);
 }
 
+/* A slow first step (QEMU translating the sequencer's code on its first run): placing the
+ * step's three pulses takes 60 ticks of a 100-tick lead. Every pulse of the step must still be
+ * placed exactly: the step's check covers all its deadlines, not only the first pulse's. */
+static void test_slow_first_step_keeps_timing(void **state) {
+    (void)state;
+    fake.lead = 100;
+    core_init(); /* the core reads the lead at boot */
+    fake_task();
+    proto_config_t c = fake_default_config();
+    c.settle_us = 0; /* CAM_TRIG and PROJ_TRIG at the step start, as close as it gets */
+    c.dead_time_us = 2u * fake.lead;
+    assert_int_equal(fake_config_set(&c).status, PROTO_OK);
+    for (unsigned i = 0; i < 4; i++)
+        steps[i] = step((uint16_t)i, ALL, 50, 500);
+    assert_int_equal(fake_upload(steps, 4, PROTO_MODE_MASTER, 1, 0).status, PROTO_OK);
+    fake_drain();
+    start();
+    fake.slow_calls = 3; /* the first step's PAT_LATCH, PROJ_TRIG and CAM_TRIG */
+    fake.slow_cost = 20;
+    fake_run_until(fake.now + 20000);
+    fake_collect(&rx);
+    assert_true(rx.done);
+    assert_int_equal(rx.done_msg.reason, PROTO_OK);
+    assert_int_equal(rx.errors, 0);
+    assert_int_equal(rx.n, 4);
+    fake_pulse_t lat[8], cam[8];
+    assert_int_equal(fake_pulses_on(HAL_LINE_PAT_LATCH, lat, 8), 4);
+    assert_int_equal(fake_pulses_on(HAL_LINE_CAM_TRIG, cam, 8), 4);
+    for (unsigned i = 0; i < 4; i++) {
+        assert_false(rx.rec[i].flags & PROTO_EVT_LATE);
+        assert_true(cam[i].start == lat[i].start); /* settle 0: the step's own timing */
+        if (i)
+            assert_true(lat[i].start - lat[i - 1].start == 500);
+    }
+}
+
 static void test_batches_and_flush(void **state) {
     (void)state;
     /* Records without exposure are produced at once: 120 of them in 120 steps. */
@@ -417,6 +453,7 @@ int main(void) {
         cmocka_unit_test_setup(test_late_alarm_keeps_step_timing, setup),
         cmocka_unit_test_setup(test_preempted_first_pulse_shifts_step, setup),
         cmocka_unit_test_setup(test_preempted_later_pulse_is_overrun, setup),
+        cmocka_unit_test_setup(test_slow_first_step_keeps_timing, setup),
         cmocka_unit_test_setup(test_batches_and_flush, setup),
         cmocka_unit_test_setup(test_loss_counted_and_reported, setup),
         cmocka_unit_test_setup(test_fault_blocks_start_until_stop, setup),

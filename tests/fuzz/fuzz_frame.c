@@ -1,12 +1,20 @@
-/* libFuzzer: arbitrary byte streams through the frame decoder; every decoded frame's payload goes
- * through the message decoder of its type. Invariants: no crash, no sanitizer report, a FRAME's
- * payload lies inside the decoder buffer, and a decoded frame re-encodes to a frame that decodes
- * to the same header and payload. */
+/* libFuzzer: the frame decoder against the specification (PROTOCOL.md §1, §3.1 step 1).
+ *
+ * Input byte 0 picks the mode. Stream mode (even): arbitrary bytes through the decoder; every
+ * decoded frame's payload goes through the message decoder of its type. Raw mode (odd): the rest
+ * of the input is a frame's header and payload; the harness appends a good CRC, COBS-encodes
+ * it and checks the decoder's verdict against an independent oracle of the spec's rules, so
+ * that frames a plain byte fuzzer never reaches (a good CRC over 1025 bytes) are judged too.
+ *
+ * Invariants: no crash, no sanitizer report; a FRAME's payload is at most 1024 bytes, lies
+ * inside the decoder buffer and matches its length field; encode(decode(x)) decodes to the same
+ * header and payload; the raw-mode verdict is exactly the oracle's. */
 #include <stddef.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "fringe/crc32c.h"
 #include "fringe/proto.h"
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
@@ -92,7 +100,62 @@ static void decode_message(uint8_t type, const uint8_t *p, size_t n) {
     }
 }
 
+/* What the spec says a frame with good CRC and COBS, of `n` raw bytes (header + payload), is. */
+static proto_rx_t oracle(const uint8_t *raw, size_t n) {
+    if (n < PROTO_HEADER_SIZE)
+        return PROTO_RX_TRUNCATED; /* fewer than 12 decoded bytes with the CRC */
+    if (raw[0] != PROTO_VERSION)
+        return PROTO_RX_VERSION;
+    size_t length = (size_t)raw[6] | ((size_t)raw[7] << 8);
+    size_t have = n - PROTO_HEADER_SIZE;
+    if (length > 1024u || have > 1024u)
+        return PROTO_RX_TOO_BIG;
+    if (have < length)
+        return PROTO_RX_TRUNCATED;
+    if (have > length)
+        return PROTO_RX_LENGTH;
+    return PROTO_RX_FRAME;
+}
+
+static void raw_mode(const uint8_t *raw, size_t n) {
+    static uint8_t frame[3000], enc[3100], buf[3100];
+    if (n > 2900)
+        n = 2900;
+    memcpy(frame, raw, n);
+    uint32_t crc = proto_crc32c(frame, n);
+    for (unsigned i = 0; i < 4; i++)
+        frame[n + i] = (uint8_t)(crc >> (8 * i));
+    size_t len = 0;
+    if (proto_cobs_encode(frame, n + 4, enc, sizeof enc - 1, &len) != PROTO_OK)
+        abort();
+    enc[len++] = 0;
+    proto_decoder_t d;
+    proto_decoder_init(&d, buf, sizeof buf); /* larger than any frame: only the spec refuses */
+    proto_rx_t got = PROTO_RX_NONE;
+    for (size_t i = 0; i < len; i++) {
+        proto_rx_t r = proto_decoder_push(&d, enc[i]);
+        if (r != PROTO_RX_NONE) {
+            if (got != PROTO_RX_NONE)
+                abort(); /* one frame, one verdict */
+            got = r;
+        }
+    }
+    if (got != oracle(frame, n))
+        abort();
+    /* the header is trustworthy exactly when the CRC was good and 12 bytes arrived */
+    if (proto_decoder_header_valid(&d) != (n >= PROTO_HEADER_SIZE))
+        abort();
+    if (got == PROTO_RX_FRAME &&
+        (proto_decoder_header(&d)->length != n - PROTO_HEADER_SIZE ||
+         memcmp(proto_decoder_payload(&d), frame + PROTO_HEADER_SIZE, n - PROTO_HEADER_SIZE)))
+        abort();
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
+    if (size > 0 && (data[0] & 1u)) {
+        raw_mode(data + 1, size - 1);
+        return 0;
+    }
     static uint8_t rx[PROTO_MAX_ENCODED_FRAME];
     static uint8_t re[PROTO_MAX_ENCODED_FRAME];
     static uint8_t rx2[PROTO_MAX_ENCODED_FRAME];
@@ -113,6 +176,9 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
         const uint8_t *p = proto_decoder_payload(&d);
         if (p < rx || p + h->length > rx + cap)
             abort();
+        if (h->length > PROTO_MAX_PAYLOAD || !proto_decoder_header_valid(&d) ||
+            d.frame_len != (size_t)h->length + PROTO_HEADER_SIZE + PROTO_CRC_SIZE)
+            abort(); /* the spec's limit, whatever the buffer could hold */
         decode_message(h->type, p, h->length);
         size_t len = 0;
         if (proto_frame_encode(h, p, h->length, re, sizeof re, &len) != PROTO_OK)

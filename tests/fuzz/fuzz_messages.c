@@ -1,5 +1,10 @@
 /* libFuzzer: the message decoders on raw payloads (first byte = message type), and round trips:
- * a payload that decodes re-encodes to a payload that decodes to the same values. */
+ * a payload that decodes re-encodes to a payload that decodes to the same values. Every input
+ * also goes through the message list's check of every type, with the spec's invariants
+ * (PROTOCOL.md §3.1 step 4, §4.0): a field error's detail is an offset inside the payload, a
+ * LENGTH detail is a length the payload does not have, a fixed-size type ignores trailing bytes
+ * (the check of the first `size` bytes decides), arrays take exactly header + count x element,
+ * and no payload over 1024 bytes is ever accepted. */
 #include <stddef.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -9,9 +14,41 @@
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
+static void check_every_type(const uint8_t *p, size_t n) {
+    size_t count = 0;
+    const proto_msg_info_t *tab = proto_msg_table(&count);
+    for (size_t i = 0; i < count; i++) {
+        const proto_msg_info_t *m = &tab[i];
+        uint16_t d = 0;
+        proto_status_t st = m->check(p, n, &d);
+        if (st == PROTO_ERR_FIELD || st == PROTO_ERR_MODE || st == PROTO_ERR_CONFIG) {
+            if (d >= n)
+                abort(); /* the offending field lies in the payload */
+        } else if (st == PROTO_ERR_LENGTH) {
+            if (d == n)
+                abort();
+        } else if (st != PROTO_OK) {
+            abort(); /* a check returns nothing else */
+        } else if (n > PROTO_MAX_PAYLOAD && m->layout != PROTO_LAYOUT_FIXED) {
+            abort();
+        }
+        if (m->layout == PROTO_LAYOUT_FIXED && n >= m->size) {
+            uint16_t d2 = 0;
+            if (m->check(p, m->size, &d2) != st || d2 != d)
+                abort(); /* trailing bytes are ignored */
+        }
+        if (m->layout == PROTO_LAYOUT_ARRAY && st == PROTO_OK) {
+            size_t at = m->type == PROTO_MSG_EVENT ? 4u : 2u; /* the count field (§4.4, §4.9) */
+            if (n != m->size + (size_t)(p[at] | (p[at + 1] << 8)) * m->elem)
+                abort();
+        }
+    }
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size) {
     if (size < 1)
         return 0;
+    check_every_type(data + 1, size - 1);
     uint8_t type = data[0];
     const uint8_t *p = data + 1;
     size_t n = size - 1;

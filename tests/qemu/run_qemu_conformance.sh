@@ -3,15 +3,28 @@
 # (netduinoplus2) with USART1 on a UNIX-socket chardev, then runs against it
 #   1. qemu_boot_check  (HELLO/INFO of the emulated board, PING, the reboot path), then
 #   2. fw_conformance --connect SOCKET --target qemu  (the firmware conformance client)
-# on the same QEMU (so the board has already survived a host that went away), each with a hard
-# time limit. QEMU never outlives this script: it is
-# killed on every exit path (TERM, then KILL). Exit status 0 only when both passed.
+# on the same QEMU (so the board has already survived a host that went away), and then
+#   3. fw_conformance again on QEMU_BOOTS - 1 fresh boots (default 3 boots in all): the first run
+#      after a boot (cold translation caches, the first alarm, the first steps) must be as exact
+#      as any later one, with no OVERRUN and no LATE step.
+# Each step has a hard time limit. QEMU never outlives this script: it is killed on every exit
+# path (TERM, then KILL). Exit status 0 only when every step passed.
+#
+# Virtual time: QEMU_ICOUNT (default "-icount shift=auto") ties the emulated clock to executed
+# instructions, so the emulated timer is as steady as the board's and a host that deschedules
+# QEMU (a loaded CI machine) does not show up as late steps; fw_conformance then requires 0
+# LATE. QEMU_ICOUNT= (empty) runs on the host clock instead, where LATE steps are reported, not
+# failed (the host's scheduler is not the firmware's to fix); OVERRUN fails either way.
 set -u
 BUILD=${BUILD:-build}
 elf=$BUILD/firmware/qemu/fringe-trigger.elf
 boot_check=$BUILD/tests/qemu/qemu_boot_check
 conformance=${FW_CONFORMANCE:-$BUILD/tests/firmware/fw_conformance}
 step_limit=${QEMU_STEP_TIMEOUT:-180}
+boots=${QEMU_BOOTS:-3}
+icount=${QEMU_ICOUNT--icount shift=auto}
+timing_opt=()
+[ -z "$icount" ] && timing_opt=(--late-allowed)
 
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/fringe-qemu.XXXXXX")
 sock=$tmp/usart1.sock
@@ -54,12 +67,10 @@ command -v qemu-system-arm >/dev/null || fail "qemu-system-arm not installed (to
 
 start_qemu() {
     rm -f "$sock"
-    # QEMU_ICOUNT="-icount shift=auto" ties virtual time to executed instructions; by default
-    # virtual time follows the host clock, as the host's timeouts (wall clock) assume.
     # shellcheck disable=SC2086
     qemu-system-arm -M netduinoplus2 -display none -monitor none \
         -chardev "socket,id=c0,path=$sock,server=on,wait=off" -serial chardev:c0 \
-        ${QEMU_ICOUNT:-} -kernel "$elf" </dev/null >"$tmp/qemu.log" 2>&1 &
+        $icount -kernel "$elf" </dev/null >"$tmp/qemu.log" 2>&1 &
     qpid=$!
     for _ in $(seq 1 100); do
         [ -S "$sock" ] && return 0
@@ -78,11 +89,20 @@ rc=$?
 kill -0 "$qpid" 2>/dev/null || fail "QEMU died during the boot check"
 
 # Same QEMU: the board has answered, rebooted, answered again and lost its host once.
-echo "--- fw_conformance --target qemu"
-timeout --kill-after=5 "$step_limit" "$conformance" --connect "$sock" --target qemu
-rc=$?
-[ $rc -eq 124 ] && fail "fw_conformance timed out after ${step_limit}s"
-[ $rc -eq 0 ] || fail "fw_conformance failed (rc=$rc)"
-kill -0 "$qpid" 2>/dev/null || fail "QEMU died during the conformance run"
+conformance_run() {
+    echo "--- fw_conformance --target qemu (boot $1 of $boots, ${icount:-host clock})"
+    timeout --kill-after=5 "$step_limit" "$conformance" --connect "$sock" --target qemu \
+        "${timing_opt[@]}"
+    rc=$?
+    [ $rc -eq 124 ] && fail "fw_conformance timed out after ${step_limit}s (boot $1)"
+    [ $rc -eq 0 ] || fail "fw_conformance failed (rc=$rc, boot $1)"
+    kill -0 "$qpid" 2>/dev/null || fail "QEMU died during the conformance run (boot $1)"
+}
+conformance_run 1
+for b in $(seq 2 "$boots"); do
+    stop_qemu
+    start_qemu
+    conformance_run "$b"
+done
 stop_qemu
-echo "run_qemu_conformance: passed"
+echo "run_qemu_conformance: passed ($boots boots)"
