@@ -30,8 +30,10 @@ proto_status_t core_seq_validate(uint16_t *detail) {
         return PROTO_ERR_SEQ_EMPTY;
     if (g_core.step_count > CORE_MAX_STEPS)
         return PROTO_ERR_SEQ_TOO_LONG;
-    if (g_core.mode != PROTO_MODE_MASTER && g_core.mode != PROTO_MODE_SLAVE)
+    if (g_core.mode != PROTO_MODE_MASTER && g_core.mode != PROTO_MODE_SLAVE) {
+        *detail = 2; /* the mode field of SEQ_BEGIN */
         return PROTO_ERR_MODE;
+    }
     /* The delay after PROJ_VSYNC must leave the timer enough notice to place CAM_TRIG exactly. */
     bool any_vsync = g_core.mode == PROTO_MODE_SLAVE;
     for (uint16_t i = 0; i < g_core.step_count; i++)

@@ -47,12 +47,34 @@ std::string describe_status(std::uint8_t type, std::uint16_t status, std::uint16
     std::string s = std::string(proto_type_str(type)) + ": " +
                     proto_status_str(static_cast<proto_status_t>(status)) + " (status " +
                     std::to_string(status);
-    if (status >= PROTO_ERR_SEQ_EMPTY && status <= PROTO_ERR_MODE)
-        s += ", step " + std::to_string(detail);
-    else if (status == PROTO_ERR_CONFIG || status == PROTO_ERR_FIELD)
-        s += ", field offset " + std::to_string(detail);
-    else if (detail)
-        s += ", detail " + std::to_string(detail);
+    // What the detail holds is the status's (PROTOCOL.md §5, PROTO_STATUSES).
+    const std::string d = std::to_string(detail);
+    switch (proto_status_detail(status)) {
+        case PROTO_DETAIL_OFFSET:
+            s += ", field offset " + d;
+            break;
+        case PROTO_DETAIL_STEP:
+            s += ", step " + d;
+            break;
+        case PROTO_DETAIL_NEXT_STEP:
+            s += ", the device expects step " + d;
+            break;
+        case PROTO_DETAIL_LENGTH:
+            s += ", the type needs " + d + " bytes";
+            break;
+        case PROTO_DETAIL_LIMIT:
+            s += ", the device's limit is " + d;
+            break;
+        case PROTO_DETAIL_FAULT:
+            if (detail)
+                s += ", in fault: " +
+                     std::string(proto_status_str(static_cast<proto_status_t>(detail)));
+            break;
+        default:
+            if (detail)
+                s += ", detail " + d;
+            break;
+    }
     return s + ")";
 }
 
