@@ -24,10 +24,11 @@ bool core_run_active(void) {
 }
 
 /* Places one hardware pulse. With `may_shift`, a start the timer can no longer honour (the core
- * was preempted) moves to the earliest exact start and the record is marked LATE; otherwise
- * a late start means the step cannot keep its timing: the run stops with OVERRUN. */
+ * was preempted) moves to the earliest exact start and the record is marked LATE, as long as
+ * the pulse then still ends by `latest_end` (0: no bound, the rest of the step moves with it);
+ * otherwise the step cannot be kept: the run stops with OVERRUN (detail: the line). */
 static bool place_pulse(hal_line_t line, uint64_t *start, uint64_t width, bool may_shift,
-                        uint16_t *flags) {
+                        uint64_t latest_end, uint16_t *flags) {
     for (unsigned attempt = 0; attempt < 4; attempt++) {
         hal_status_t st = hal_pulse_schedule(line, *start, (uint32_t)width);
         if (st == HAL_OK)
@@ -39,7 +40,10 @@ static bool place_pulse(hal_line_t line, uint64_t *start, uint64_t width, bool m
         }
         if (!may_shift)
             break;
-        *start = hal_clock_now() + g_core.notice;
+        uint64_t moved = hal_clock_now() + g_core.notice;
+        if (latest_end != 0 && moved + width > latest_end)
+            break;
+        *start = moved;
         *flags |= PROTO_EVT_LATE;
     }
     core_run_fault(PROTO_ERR_OVERRUN, (uint16_t)line);
@@ -75,9 +79,10 @@ static void strobe_timer_update(void) {
 
 static void maybe_finish(void);
 
-static bool expose(uint64_t t, uint32_t exposure_us, proto_event_t *rec, bool may_shift) {
+static bool expose(uint64_t t, uint32_t exposure_us, proto_event_t *rec, bool may_shift,
+                   uint64_t latest_end) {
     uint64_t width = core_us_to_ticks(exposure_us);
-    if (!place_pulse(HAL_LINE_CAM_TRIG, &t, width, may_shift, &rec->flags))
+    if (!place_pulse(HAL_LINE_CAM_TRIG, &t, width, may_shift, latest_end, &rec->flags))
         return false;
     note_output_end(t + width);
     rec->timestamp = t;
@@ -176,7 +181,7 @@ static void slave_prepare(uint64_t not_before) {
         t = g_core.latch_free;
     hal_gpio_write_pattern((uint8_t)s->pattern);
     uint16_t ignored = 0;
-    if (!place_pulse(HAL_LINE_PAT_LATCH, &t, g_core.trig_ticks, true, &ignored))
+    if (!place_pulse(HAL_LINE_PAT_LATCH, &t, g_core.trig_ticks, true, 0, &ignored))
         return;
     g_core.latch_free = t + g_core.trig_ticks;
     note_output_end(g_core.latch_free);
@@ -198,26 +203,30 @@ static void master_step(void) {
     const bool cam = (s->flags & PROTO_STEP_CAMERA) != 0;
     const bool wait = (s->flags & PROTO_STEP_WAIT_VSYNC) != 0;
     proto_event_t rec = make_record(s, flags);
-    /* The first pulse of the step may still move (and the rest with it); the others may not. */
+    uint64_t period = core_us_to_ticks(s->period_us);
+    /* The first pulse of the step may still move, and the rest with it. A later pulse that the
+     * core was preempted before placing may move alone (settle is a minimum, so PROJ_TRIG and
+     * CAM_TRIG may come later than settle after PAT_LATCH), if it still ends by the next step's
+     * alarm, when the next step needs the line again; else OVERRUN. Either way: LATE. */
     bool first = true;
     uint64_t t1 = t0;
     if (index) {
         hal_gpio_write_pattern((uint8_t)s->pattern);
-        if (!place_pulse(HAL_LINE_PAT_LATCH, &t0, g_core.trig_ticks, true, &rec.flags))
+        if (!place_pulse(HAL_LINE_PAT_LATCH, &t0, g_core.trig_ticks, true, 0, &rec.flags))
             return;
         first = false;
         note_output_end(t0 + g_core.trig_ticks);
         t1 = t0 + g_core.settle_ticks;
     }
     if (proj) {
-        if (!place_pulse(HAL_LINE_PROJ_TRIG, &t1, g_core.trig_ticks, first, &rec.flags))
+        uint64_t bound = first ? 0 : t0 + period - g_core.notice;
+        if (!place_pulse(HAL_LINE_PROJ_TRIG, &t1, g_core.trig_ticks, true, bound, &rec.flags))
             return;
         if (first)
             t0 = t1;
         first = false;
         note_output_end(t1 + g_core.trig_ticks);
     }
-    uint64_t period = core_us_to_ticks(s->period_us);
     if (cam && wait) {
         g_core.vsync_wait = true;
         g_core.vsync_from = t0;
@@ -229,7 +238,7 @@ static void master_step(void) {
         core_timer_set(CORE_T_VSYNC, g_core.vsync_latest - g_core.delay_ticks + 1u);
     } else if (cam) {
         uint64_t t_cam = t1;
-        if (!expose(t_cam, s->exposure_us, &rec, first))
+        if (!expose(t_cam, s->exposure_us, &rec, true, first ? 0 : t0 + period - g_core.notice))
             return;
         if (first)
             t0 = g_core.pending[g_core.pending_n - 1u].rec.timestamp;
@@ -265,7 +274,7 @@ static void slave_vsync(uint64_t tv) {
             t = now + g_core.notice;
             rec.flags |= PROTO_EVT_LATE;
         }
-        if (!expose(t, s->exposure_us, &rec, true))
+        if (!expose(t, s->exposure_us, &rec, true, 0))
             return;
         t = g_core.pending[g_core.pending_n - 1u].rec.timestamp;
         g_core.busy_until = t + core_us_to_ticks(s->exposure_us) + g_core.dead_ticks;
@@ -413,7 +422,7 @@ void core_run_on_edge(hal_line_t line, bool asserted, uint64_t tick) {
                 core_send_log(PROTO_LOG_WARN, PROTO_ERR_TIMEOUT, "PROJ_VSYNC too late for step",
                               rec.step);
             } else {
-                expose(t, g_core.vsync_exposure, &rec, false);
+                expose(t, g_core.vsync_exposure, &rec, false, 0);
             }
             maybe_finish();
         }

@@ -287,12 +287,38 @@ static void test_preempted_first_pulse_shifts_step(void **state) {
     assert_int_equal(g_core.state, PROTO_STATE_ARMED);
 }
 
-static void test_preempted_later_pulse_is_overrun(void **state) {
+/* Preempted between the step's pulses, with room left in the period: the camera pulse moves
+ * alone (LATE), the latch keeps its time and the next step keeps its schedule. */
+static void test_preempted_later_pulse_moves_alone(void **state) {
     (void)state;
     steps[0] = step(0, ALL, 100, 300);
     assert_int_equal(fake_upload(steps, 1, PROTO_MODE_MASTER, 2, 0).status, PROTO_OK);
     start();
     fake.late_next = 1;
+    fake.late_line = HAL_LINE_CAM_TRIG; /* the latch is placed, then the camera is late */
+    fake_run_until(fake.now + 2000);
+    fake_collect(&rx);
+    assert_true(rx.done);
+    assert_int_equal(rx.done_msg.reason, PROTO_OK);
+    assert_int_equal(rx.n, 2);
+    assert_true(rx.rec[0].flags & PROTO_EVT_LATE);
+    assert_false(rx.rec[1].flags & PROTO_EVT_LATE);
+    fake_pulse_t lat[4], cam[4];
+    assert_int_equal(fake_pulses_on(HAL_LINE_PAT_LATCH, lat, 4), 2);
+    assert_int_equal(fake_pulses_on(HAL_LINE_CAM_TRIG, cam, 4), 2);
+    assert_true(cam[0].start >= lat[0].start + SETTLE); /* settle is kept as a minimum */
+    assert_true(rx.rec[0].timestamp == cam[0].start);
+    assert_true(lat[1].start - lat[0].start == 300); /* the schedule is kept */
+    assert_true(cam[1].start == lat[1].start + SETTLE);
+}
+
+/* Preempted between the step's pulses with no room left (the minimum period): OVERRUN. */
+static void test_preempted_later_pulse_is_overrun(void **state) {
+    (void)state;
+    steps[0] = step(0, ALL, 100, 130); /* settle 20 + exposure 100 + dead 10 */
+    assert_int_equal(fake_upload(steps, 1, PROTO_MODE_MASTER, 2, 0).status, PROTO_OK);
+    start();
+    fake.late_next = 2; /* 40 ticks lost: the exposure would run into the next step */
     fake.late_line = HAL_LINE_CAM_TRIG; /* the latch is placed, then the camera cannot be */
     unsigned idle = fake.idle_calls;
     fake_run_until(fake.now + 2000);
@@ -452,6 +478,7 @@ int main(void) {
         cmocka_unit_test_setup(test_master_wait_vsync, setup),
         cmocka_unit_test_setup(test_late_alarm_keeps_step_timing, setup),
         cmocka_unit_test_setup(test_preempted_first_pulse_shifts_step, setup),
+        cmocka_unit_test_setup(test_preempted_later_pulse_moves_alone, setup),
         cmocka_unit_test_setup(test_preempted_later_pulse_is_overrun, setup),
         cmocka_unit_test_setup(test_slow_first_step_keeps_timing, setup),
         cmocka_unit_test_setup(test_batches_and_flush, setup),
