@@ -2,6 +2,7 @@
 #include "daemon/server.hpp"
 
 #include "calib/guided.hpp"
+#include "core/json_text.hpp"
 #include "daemon/log.hpp"
 #include "gpio/gpio.hpp"
 #include "scan/job.hpp"
@@ -162,8 +163,9 @@ struct Server::Impl {
         return scanner.get();
     }
 
+    // Every reply goes out here; json_text cannot throw over bytes that are not UTF-8.
     void send(Conn &c, const json &j) {
-        c.out += j.dump() + "\n";
+        c.out += json_text(j) + "\n";
         if (c.out.size() > kMaxBacklog) {
             log(kWarning, "dropping a client that does not read its replies");
             ::close(c.fd);
@@ -300,6 +302,9 @@ struct Server::Impl {
             } catch (const std::exception &e) {
                 fin = {{"ok", false}, {"error", one_line(e.what())}};
                 log(kErr, kind + " " + std::to_string(id) + ": " + fin["error"].get<std::string>());
+            } catch (...) {
+                fin = {{"ok", false}, {"error", "internal error: unknown exception"}};
+                log(kErr, kind + " " + std::to_string(id) + ": unknown exception");
             }
             if (!fin.contains("event"))
                 fin["event"] = "finished";
@@ -370,8 +375,9 @@ struct Server::Impl {
             if (!board.empty())
                 calib::parse_board(board); // a bad spec before anything is touched
             if (req.contains("min_poses")) {
-                if (!req["min_poses"].is_number_integer() || req["min_poses"].get<int>() < 3 ||
-                    req["min_poses"].get<int>() > 1000)
+                if (!req["min_poses"].is_number_integer() ||
+                    req["min_poses"].get<long long>() < 3 ||
+                    req["min_poses"].get<long long>() > 1000)
                     throw Error("'min_poses' must be an integer in 3..1000");
                 pp.calib.min_views = req["min_poses"].get<int>();
             }
@@ -460,7 +466,8 @@ struct Server::Impl {
             auto integer = [&](const char *k, int &v, int lo, int hi) {
                 if (!req.contains(k))
                     return;
-                if (!req[k].is_number_integer() || req[k].get<int>() < lo || req[k].get<int>() > hi)
+                if (!req[k].is_number_integer() || req[k].get<long long>() < lo ||
+                    req[k].get<long long>() > hi)
                     throw Error(std::string("'") + k + "' must be an integer in " +
                                 std::to_string(lo) + ".." + std::to_string(hi));
                 v = req[k].get<int>();
@@ -531,11 +538,25 @@ struct Server::Impl {
         if (j.is_string())
             return render::load_scene(j.get<std::string>());
         if (j.is_object())
-            return render::parse_scene(j.dump(), "sim_scene");
+            return render::parse_scene(json_text(j), "sim_scene");
         throw Error("sim_scene must be a scene object or the path of a scene file");
     }
 
+    // One request line. Whatever a handler throws becomes an error reply: no client input can
+    // end the daemon.
     void handle_line(Conn &c, const std::string &line) {
+        try {
+            dispatch(c, line);
+        } catch (const std::exception &e) {
+            log(kErr, std::string("request failed: ") + one_line(e.what()));
+            refuse(c, std::string("internal error: ") + e.what());
+        } catch (...) {
+            log(kErr, "request failed: unknown exception");
+            refuse(c, "internal error: unknown exception");
+        }
+    }
+
+    void dispatch(Conn &c, const std::string &line) {
         json req;
         try {
             req = json::parse(line);
@@ -662,6 +683,8 @@ struct Server::Impl {
                         c.fd = -1;
                         continue;
                     }
+                } else if (c.close_after_write) {
+                    // After "request line too long": the rest of that line is not a request.
                 } else {
                     c.in.append(buf, static_cast<size_t>(n));
                     size_t nl;
@@ -809,7 +832,7 @@ json call_daemon(const std::string &socket, const json &request,
         throw Error("cannot reach fringed at " + socket + ": " + std::strerror(e) +
                     " (is the daemon running? use --socket PATH or --local)");
     }
-    std::string line = request.dump() + "\n";
+    std::string line = json_text(request) + "\n";
     if (::send(fd, line.data(), line.size(), MSG_NOSIGNAL) != static_cast<ssize_t>(line.size())) {
         ::close(fd);
         throw Error("fringed at " + socket + ": send failed");

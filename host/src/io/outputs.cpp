@@ -2,6 +2,7 @@
 #include "io/outputs.hpp"
 
 #include "core/error.hpp"
+#include "io/atomic.hpp"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -74,8 +75,7 @@ void write_scaled_png(const std::string &path, const cv::Mat &value, double lo, 
                 out.at<unsigned char>(y, x) = static_cast<unsigned char>(
                     std::lround(std::fmin(255.0, std::fmax(0.0, (v - lo) / span * 255.0))));
         }
-    if (!cv::imwrite(path, out))
-        throw Error(path + ": cannot write the picture");
+    write_image(path, out);
 }
 
 cv::Vec2d write_depth_pictures(const std::string &dir, const cv::Mat &depth) {
@@ -109,12 +109,9 @@ cv::Vec2d write_depth_pictures(const std::string &dir, const cv::Mat &depth) {
     cv::Mat colour;
     cv::applyColorMap(gray, colour, cv::COLORMAP_TURBO);
     colour.setTo(cv::Scalar(0, 0, 0), mask == 0);
-    if (!cv::imwrite(base + ".png", colour))
-        throw Error(base + ".png: cannot write the depth picture");
-    if (!cv::imwrite(base + "16.png", d16))
-        throw Error(base + "16.png: cannot write the 16-bit depth");
-    if (!cv::imwrite(base + ".tiff", depth))
-        throw Error(base + ".tiff: cannot write the float depth");
+    write_image(base + ".png", colour);
+    write_image(base + "16.png", d16);
+    write_image(base + ".tiff", depth);
     return {lo, hi};
 }
 
@@ -138,15 +135,11 @@ void write_reason_png(const std::string &path, const cv::Mat &reason) {
             const unsigned r = reason.at<unsigned char>(y, x);
             out.at<cv::Vec3b>(y, x) = r < 11 ? kColours[r] : cv::Vec3b(128, 128, 128);
         }
-    if (!cv::imwrite(path, out))
-        throw Error(path + ": cannot write the reason picture");
+    write_image(path, out);
 }
 
 void write_text(const std::string &path, const std::string &text) {
-    std::ofstream out(path);
-    out << text;
-    if (!out)
-        throw Error(path + ": cannot write");
+    write_file(path, text);
 }
 
 } // namespace fringe::io

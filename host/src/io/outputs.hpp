@@ -23,6 +23,8 @@ void write_scaled_png(const std::string &path, const cv::Mat &value, double lo, 
 // Reason map: CV_8U codes as a colour picture (legend in host/src/decode/README.md).
 void write_reason_png(const std::string &path, const cv::Mat &reason);
 
+// Writes `text` whole or not at all; every failure (full disk, /dev/full, a file size limit)
+// throws fringe::Error naming `path` (io/atomic.hpp write_file).
 void write_text(const std::string &path, const std::string &text);
 
 } // namespace fringe::io

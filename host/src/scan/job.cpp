@@ -1,6 +1,7 @@
 // Scan jobs: see job.hpp.
 #include "scan/job.hpp"
 
+#include "core/json_text.hpp"
 #include "core/timer.hpp"
 #include "decode/pipeline.hpp"
 #include "io/frames.hpp"
@@ -46,8 +47,8 @@ patterns::PatternSet make_set(const ScanRequest &r, int w, int h) {
     }
     if (r.method == "ftp")
         return patterns::make_ftp(w, h, patterns::FtpOptions{}, none);
-    throw Error("scan: method '" + r.method +
-                "' is not one of psp, gray, gray-psp, heterodyne, ftp");
+    check_method(r.method, "scan");
+    throw Error("scan: method '" + r.method + "' has no pattern set");
 }
 
 decode::Device parse_device(const std::string &d) {
@@ -57,7 +58,10 @@ decode::Device parse_device(const std::string &d) {
         return decode::Device::OpenCL;
     if (d == "cpu")
         return decode::Device::CpuRef;
-    throw Error("scan: device '" + d + "' is not one of auto, opencl, cpu");
+    ScanRequest r;
+    r.device = d;
+    check_scan_request(r, "scan");
+    throw Error("scan: device '" + d + "' has no decoder");
 }
 
 void check_cancel(const std::atomic<bool> *c) {
@@ -129,7 +133,33 @@ ScanRequest request_from_json(const json &j) {
     flag("keep_frames", r.keep_frames);
     flag("require_strobe", r.require_strobe);
     flag("overwrite", r.overwrite);
+    for (auto it = j.begin(); it != j.end(); ++it)
+        if (!request_to_json(ScanRequest{}).contains(it.key()))
+            throw Error("scan request: unknown field '" + it.key() +
+                        "' (method, axes, device, out, exposure_us, period_us, dead_time_us, "
+                        "max_retries, frame_timeout_ms, keep_frames, require_strobe, overwrite)");
+    check_scan_request(r);
     return r;
+}
+
+void check_method(const std::string &method, const std::string &where) {
+    for (const char *m : {"psp", "gray", "gray-psp", "heterodyne", "ftp"})
+        if (method == m)
+            return;
+    throw Error(where + ": method '" + method +
+                "' is not one of psp, gray, gray-psp, heterodyne, ftp");
+}
+
+void check_scan_request(const ScanRequest &r, const std::string &where) {
+    check_method(r.method, where);
+    if (r.axes != "x" && r.axes != "y" && r.axes != "xy")
+        throw Error(where + ": axes '" + r.axes + "' is not one of x, y, xy");
+    if (r.method == "ftp" && r.axes != "x")
+        throw Error(where + ": axes '" + r.axes + "': ftp codes projector columns only (x)");
+    if (r.device != "auto" && r.device != "opencl" && r.device != "cpu")
+        throw Error(where + ": device '" + r.device + "' is not one of auto, opencl, cpu");
+    if (r.out_dir.find('\0') != std::string::npos)
+        throw Error(where + ": 'out' holds a NUL byte");
 }
 
 json request_to_json(const ScanRequest &r) {
@@ -513,7 +543,7 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
         rep["timings_ms"] = st;
         rep["peak_memory_kib"] = core::peak_rss_kib();
         rep["status"] = "ok";
-        io::write_text(partial + "/report.json", rep.dump(2) + "\n");
+        io::write_text(partial + "/report.json", json_text(rep, 2) + "\n");
         if (fs::exists(out)) // overwrite was asked for (checked above)
             fs::remove_all(out);
         fs::rename(partial, out);

@@ -39,8 +39,16 @@ struct ScanRequest {
     std::string out_dir;
 };
 
-// Parses and checks a request from JSON (control socket) with the same field names; throws
-// fringe::Error naming the field.
+// The one place of the scan option rules (the control socket, `fringe scan`, the daemon's
+// `method` setting): method psp, gray, gray-psp, heterodyne or ftp; axes x, y or xy (ftp: x);
+// device auto, opencl or cpu; out without NUL bytes. Each throws fringe::Error naming `where` and
+// the value.
+void check_method(const std::string &method, const std::string &where);
+void check_scan_request(const ScanRequest &r, const std::string &where = "scan request");
+
+// Parses and checks a request from JSON (control socket) with the same field names, unknown
+// fields refused; throws fringe::Error naming the field. Everything a scan could fail on later
+// because of its options is checked here, before a daemon accepts it.
 ScanRequest request_from_json(const nlohmann::json &j);
 nlohmann::json request_to_json(const ScanRequest &r);
 
