@@ -5,6 +5,7 @@
 
 #include "core/error.hpp"
 #include "decode/pipeline.hpp"
+#include "io/atomic.hpp"
 
 #include <cstdio>
 #include <string>
@@ -61,7 +62,11 @@ int run(int argc, char **argv) {
         job.out_dir.empty())
         throw Error("--patterns, --frames, --calib and --out are required (see fringe decode "
                     "--help)");
+    // Written aside and moved into place whole: a failure leaves no partial folder.
+    fringe::io::OutputDir out(job.out_dir);
+    job.out_dir = out.path();
     const std::string report = fringe::decode::run_decode_job(job);
+    out.commit();
     std::fputs(report.c_str(), stdout);
     return 0;
 }

@@ -3,6 +3,7 @@
 
 #include "core/error.hpp"
 #include "eval/evaluate.hpp"
+#include "io/outputs.hpp"
 #include "geometry/calibration.hpp"
 #include "render/renderer.hpp"
 #include "render/scene.hpp"
@@ -116,10 +117,7 @@ int run(int argc, char **argv) {
     const auto report = fringe::eval::evaluate(points, scene, calib, outlier);
     std::fputs(fringe::eval::report_text(report).c_str(), stdout);
     if (!json_out.empty()) {
-        std::ofstream o(json_out);
-        o << fringe::eval::report_json(report);
-        if (!o)
-            throw Error(json_out + ": cannot write");
+        fringe::io::write_text(json_out, fringe::eval::report_json(report)); // checked to the close
     }
     return 0;
 }

@@ -5,6 +5,7 @@
 #include "fsi/cli.hpp"
 
 #include "core/error.hpp"
+#include "io/atomic.hpp"
 #include "patterns/pattern_set.hpp"
 
 #include <cstdio>
@@ -180,7 +181,9 @@ int run(int argc, char **argv) {
         throw Error("--method: unknown method '" + method +
                     "' (known: psp, gray, gray-psp, heterodyne, ftp)");
     }
-    write_pattern_set(set, out);
+    fringe::io::OutputDir dir(out); // whole or absent
+    write_pattern_set(set, dir.path());
+    dir.commit();
     std::printf("%s: %zu patterns (%s, %dx%d)\n", out.c_str(), set.files.size(), method.c_str(), pw,
                 ph);
     return 0;

@@ -3,7 +3,10 @@
 #include "command.hpp"
 
 #include "core/error.hpp"
+#include "core/json_text.hpp"
 #include "geometry/calibration.hpp"
+#include "io/atomic.hpp"
+#include "io/outputs.hpp"
 #include "render/renderer.hpp"
 #include "render/scene.hpp"
 
@@ -101,16 +104,6 @@ std::vector<std::string> read_manifest(const std::string &dir, cv::Size &project
     return files;
 }
 
-void write_float_tiff(const std::string &path, const cv::Mat &m) {
-    bool ok = false;
-    try {
-        ok = cv::imwrite(path, m);
-    } catch (const cv::Exception &e) {
-        throw Error(path + ": cannot write (" + e.msg + ")");
-    }
-    if (!ok)
-        throw Error(path + ": cannot write");
-}
 
 int run_render(int argc, char **argv) {
     std::string scene_arg, calib_path, patterns_dir, out_dir, write_rig;
@@ -222,18 +215,16 @@ int run_render(int argc, char **argv) {
         patterns.push_back(p);
     }
 
-    std::error_code ec;
-    fs::create_directories(out_dir, ec);
-    if (ec || !fs::is_directory(out_dir))
-        throw Error(out_dir + ": cannot create output directory");
+    // Written aside and moved into place whole: a failure leaves no partial folder.
+    fringe::io::OutputDir out(out_dir);
+    const std::string dir = out.path();
 
     fringe::render::Renderer renderer(scene, calib, opt);
     // Frame i is encoded and written while frame i + 1 renders.
-    std::future<bool> writing;
-    std::string writing_path;
+    std::future<void> writing;
     const auto finish_write = [&] {
-        if (writing.valid() && !writing.get())
-            throw Error(writing_path + ": cannot write frame");
+        if (writing.valid())
+            writing.get(); // rethrows the writer's fringe::Error
     };
     for (size_t i = 0; i < patterns.size(); ++i) {
         char name[32];
@@ -241,19 +232,18 @@ int run_render(int argc, char **argv) {
         cv::Mat frame = renderer.render(patterns[i], int(i));
         patterns[i].release();
         finish_write();
-        writing_path = out_dir + "/" + name;
-        writing = std::async(std::launch::async,
-                             [path = writing_path, frame] { return cv::imwrite(path, frame); });
+        writing = std::async(std::launch::async, [path = dir + "/" + name, frame] {
+            fringe::io::write_image(path, frame);
+        });
     }
     finish_write();
     const fringe::render::GroundTruth &t = renderer.truth();
-    write_float_tiff(out_dir + "/truth_depth.tiff", t.depth);
+    fringe::io::write_image(dir + "/truth_depth.tiff", t.depth);
     std::vector<cv::Mat> pxy;
     cv::split(t.projector, pxy);
-    write_float_tiff(out_dir + "/truth_proj_x.tiff", pxy[0]);
-    write_float_tiff(out_dir + "/truth_proj_y.tiff", pxy[1]);
-    if (!cv::imwrite(out_dir + "/truth_lit.png", t.lit))
-        throw Error(out_dir + "/truth_lit.png: cannot write");
+    fringe::io::write_image(dir + "/truth_proj_x.tiff", pxy[0]);
+    fringe::io::write_image(dir + "/truth_proj_y.tiff", pxy[1]);
+    fringe::io::write_image(dir + "/truth_lit.png", t.lit);
 
     nlohmann::json j;
     j["scene"] = nlohmann::json::parse(fringe::render::scene_to_json(scene));
@@ -279,11 +269,8 @@ int run_render(int argc, char **argv) {
                   {"lit", "truth_lit.png"},
                   {"hit_pixels", cv::countNonZero(t.object_id >= 0)},
                   {"lit_pixels", cv::countNonZero(t.lit)}};
-    const std::string tj = out_dir + "/truth.json";
-    std::ofstream o(tj);
-    o << j.dump(2) << "\n";
-    if (!o)
-        throw Error(tj + ": cannot write");
+    fringe::io::write_text(dir + "/truth.json", fringe::json_text(j, 2) + "\n");
+    out.commit();
     return 0;
 }
 

@@ -4,6 +4,7 @@
 #include "core/error.hpp"
 #include "eval/evaluate.hpp"
 #include "eval/view.hpp"
+#include "io/atomic.hpp"
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -66,8 +67,8 @@ int run(int argc, char **argv) {
     const auto pts = fringe::eval::read_ply_points(cloud);
     if (pts.empty())
         throw Error(cloud + ": no points");
-    if (!cv::imwrite(out, fringe::eval::render_cloud_view(pts, opt)))
-        throw Error(out + ": cannot write");
+    // Encoded by the extension and written with every error checked (no OpenCV message).
+    fringe::io::write_image(out, fringe::eval::render_cloud_view(pts, opt));
     return 0;
 }
 

@@ -4,6 +4,7 @@
 #include "calib/capture_set.hpp"
 
 #include "core/error.hpp"
+#include "core/json_text.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/calib3d.hpp>
@@ -516,7 +517,7 @@ std::string report_json(const CalibResult &r, const BoardSpec &board) {
     j["views_used"] = used;
     j["views"] = views;
     j["rejected"] = rejected;
-    return j.dump(2) + "\n";
+    return json_text(j, 2) + "\n";
 }
 
 cv::Mat residual_picture(const CalibResult &r, double *scale_used) {

@@ -5,6 +5,8 @@
 #include "calib/capture_set.hpp"
 #include "calib/response.hpp"
 #include "core/error.hpp"
+#include "geometry/calibration.hpp"
+#include "io/atomic.hpp"
 
 #include <opencv2/core.hpp>
 
@@ -99,6 +101,8 @@ int response_main(const Args &a) {
     const std::string pat = a.get("--patterns"), dir = a.get("--frames"), out = a.get("--out");
     const ResponseSet set = load_response_set(pat);
     const io::FrameStack frames = io::load_frames(dir, static_cast<int>(set.levels.size()));
+    if (a.has("--calib"))
+        geometry::load_calibration(a.get("--calib")); // a bad calibration before anything is written
     const ResponseResult r = measure_response(set, frames, dir);
     write_response(r.table, out);
     if (a.has("--calib"))
@@ -132,7 +136,9 @@ int patterns_main(int argc, char **argv) {
         if (a.has("--steps"))
             o.steps = parse_int(a.get("--steps"), "--steps", 3, 64);
         const auto set = make_calib_set(w, h, o);
-        write_calib_set(set, out);
+        io::OutputDir dir(out); // whole or absent
+        write_calib_set(set, dir.path());
+        dir.commit();
         std::printf("calib: %zu patterns -> %s\n", set.files.size(), out.c_str());
         return 0;
     }
@@ -141,7 +147,9 @@ int patterns_main(int argc, char **argv) {
             throw Error("--period and --steps apply to --method calib only");
         const int n = a.has("--levels") ? parse_int(a.get("--levels"), "--levels", 2, 256) : 33;
         const auto set = make_response_set(w, h, n);
-        write_response_set(set, out);
+        io::OutputDir dir(out); // whole or absent
+        write_response_set(set, dir.path());
+        dir.commit();
         std::printf("response: %zu patterns -> %s\n", set.files.size(), out.c_str());
         return 0;
     }

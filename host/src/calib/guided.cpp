@@ -2,6 +2,7 @@
 #include "calib/guided.hpp"
 
 #include "core/error.hpp"
+#include "core/json_text.hpp"
 #include "io/outputs.hpp"
 
 #include <nlohmann/json.hpp>
@@ -73,7 +74,7 @@ void save_state(const GuidedSession &s) {
         poses.push_back(pose_json(g));
     j["poses"] = poses;
     const std::string path = s.state_path(), tmp = path + ".tmp";
-    io::write_text(tmp, j.dump(2) + "\n");
+    io::write_text(tmp, json_text(j, 2) + "\n");
     std::error_code ec;
     fs::rename(tmp, path, ec);
     if (ec)

@@ -3,6 +3,7 @@
 
 #include "core/error.hpp"
 #include "geometry/calibration.hpp"
+#include "io/outputs.hpp"
 
 #include <opencv2/core.hpp>
 
@@ -113,29 +114,30 @@ ResponseResult measure_response(const ResponseSet &set, const io::FrameStack &fr
 void write_response(const std::vector<double> &table, const std::string &path) {
     if (table.size() != 256)
         throw Error(path + ": a response table has 256 entries");
-    std::FILE *f = std::fopen(path.c_str(), "w");
-    if (!f)
-        throw Error(path + ": cannot write the response file");
-    for (double v : table)
-        std::fprintf(f, "%.9g\n", v);
-    if (std::fclose(f) != 0)
-        throw Error(path + ": cannot write the response file");
+    std::string text;
+    char line[64];
+    for (double v : table) {
+        std::snprintf(line, sizeof line, "%.9g\n", v);
+        text += line;
+    }
+    io::write_text(path, text);
 }
 
+// One YAML document: the calibration's nodes and projector_response, written whole (a second
+// document appended to the file would be invisible to FileStorage's root().keys()).
 void add_response_to_calibration(const std::vector<double> &table, const std::string &calib_path) {
     if (table.size() != 256)
         throw Error(calib_path + ": a response table has 256 entries");
     const geometry::Calibration c = geometry::load_calibration(calib_path);
-    geometry::save_calibration(c, calib_path);
-    cv::FileStorage fs;
+    std::string text;
     try {
-        if (!fs.open(calib_path, cv::FileStorage::APPEND))
-            throw Error(calib_path + ": cannot open the calibration file to add the response");
-        fs << "projector_response" << cv::Mat(table).reshape(1, 1);
-        fs.release();
+        text = geometry::calibration_yaml(c, [&](cv::FileStorage &fs) {
+            fs << "projector_response" << cv::Mat(table).reshape(1, 1);
+        });
     } catch (const cv::Exception &e) {
         throw Error(calib_path + ": cannot add projector_response (" + e.msg + ")");
     }
+    io::write_text(calib_path, text);
 }
 
 std::vector<double> load_calibration_response(const std::string &calib_path) {

@@ -2,16 +2,20 @@
 #include "eval/evaluate.hpp"
 
 #include "core/error.hpp"
+#include "core/json_text.hpp"
 #include "render/renderer.hpp"
 
 #include <nlohmann/json.hpp>
 
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <fstream>
 #include <map>
 #include <set>
 #include <sstream>
+
+#include <sys/stat.h>
 
 namespace fringe::eval {
 
@@ -33,6 +37,11 @@ int scalar_size(const std::string &t) {
 } // namespace
 
 std::vector<cv::Point3f> read_ply_points(const std::string &path) {
+    struct stat st {};
+    if (::stat(path.c_str(), &st) != 0)
+        throw Error(path + ": cannot open (" + std::strerror(errno) + ")");
+    if (!S_ISREG(st.st_mode))
+        throw Error(path + ": not a regular file (a PLY cloud must be a file)");
     std::ifstream in(path, std::ios::binary);
     if (!in)
         throw Error(path + ": cannot open");
@@ -40,7 +49,7 @@ std::vector<cv::Point3f> read_ply_points(const std::string &path) {
     if (!std::getline(in, line) || line.rfind("ply", 0) != 0)
         throw Error(path + ": not a PLY file (no 'ply' magic)");
     std::string format;
-    long vertices = -1;
+    long long vertices = -1;
     bool in_vertex = false, before_vertex = true;
     std::vector<std::pair<std::string, std::string>> props; // (type, name) of the vertex element
     long skip_bytes_before = 0; // elements before "vertex" are not supported (rare)
@@ -54,8 +63,9 @@ std::vector<cv::Point3f> read_ply_points(const std::string &path) {
             ls >> format;
         } else if (word == "element") {
             std::string name;
-            long n;
-            ls >> name >> n;
+            long long n = -1;
+            if (!(ls >> name >> n) || n < 0)
+                throw Error(path + ": bad element line '" + line + "'");
             if (name == "vertex") {
                 vertices = n;
                 in_vertex = true;
@@ -83,10 +93,26 @@ std::vector<cv::Point3f> read_ply_points(const std::string &path) {
     if (props.size() < 3 || props[0].second != "x" || props[1].second != "y" ||
         props[2].second != "z")
         throw Error(path + ": the vertex element must start with x y z");
+    // The header's count is bounded by the bytes that follow it before anything is allocated:
+    // a binary vertex takes its record size, an ASCII one at least two bytes per property.
+    const std::streamoff body_start = in.tellg();
+    const long long body = body_start < 0 ? 0 : static_cast<long long>(st.st_size) - body_start;
+    long long stride_min = 0;
+    if (format == "ascii") {
+        stride_min = 2 * static_cast<long long>(props.size());
+    } else {
+        for (auto &p : props)
+            stride_min += scalar_size(p.first);
+    }
+    if (stride_min > 0 && vertices > (body + 1) / stride_min)
+        throw Error(path + ": the header claims " + std::to_string(vertices) + " vertices (" +
+                    (format == "ascii" ? "at least " : "") + std::to_string(stride_min) +
+                    " bytes each) but the file holds " + std::to_string(body) +
+                    " bytes after the header");
     std::vector<cv::Point3f> pts;
     pts.reserve(static_cast<size_t>(vertices));
     if (format == "ascii") {
-        for (long i = 0; i < vertices; i++) {
+        for (long long i = 0; i < vertices; i++) {
             if (!std::getline(in, line))
                 throw Error(path + ": truncated: " + std::to_string(i) + " of " +
                             std::to_string(vertices) + " vertices");
@@ -114,7 +140,7 @@ std::vector<cv::Point3f> read_ply_points(const std::string &path) {
             props[k].first != "double" && props[k].first != "float64")
             throw Error(path + ": x y z must be float or double");
     std::vector<char> rec(static_cast<size_t>(stride));
-    for (long i = 0; i < vertices; i++) {
+    for (long long i = 0; i < vertices; i++) {
         if (!in.read(rec.data(), stride))
             throw Error(path + ": truncated: " + std::to_string(i) + " of " +
                         std::to_string(vertices) + " vertices");
@@ -339,7 +365,7 @@ std::string report_json(const Report &r) {
         }
         j["objects"].push_back(k);
     }
-    return j.dump(2) + "\n";
+    return json_text(j, 2) + "\n";
 }
 
 std::string report_text(const Report &r) {

@@ -3,11 +3,13 @@
 #include "fsi/cli.hpp"
 
 #include "core/error.hpp"
+#include "core/json_text.hpp"
 #include "core/timer.hpp"
 #include "fsi/accumulator.hpp"
 #include "fsi/decode.hpp"
 #include "fsi/fsi_set.hpp"
 #include "geometry/calibration.hpp"
+#include "io/atomic.hpp"
 #include "io/frames.hpp"
 #include "io/outputs.hpp"
 
@@ -178,7 +180,9 @@ int patterns_main(int argc, char **argv) {
         if (o.count("--response"))
             comp = patterns::load_response(o.at("--response"));
         const FsiSet set = make_fsi_set(proj.width, proj.height, opt, comp);
-        write_fsi_set(set, o.at("--out"), pattern_bar);
+        io::OutputDir out_dir(o.at("--out"));
+        write_fsi_set(set, out_dir.path(), pattern_bar);
+        out_dir.commit();
         std::printf("%s: %d patterns (%d sinusoids over a %dx%d grid of %d-px cells, %d coarse) in "
                     "%s\n",
                     method_name(set.method), set.total_frames(), set.fsi_frames, set.grid_w,
@@ -339,11 +343,9 @@ int decode_main(int argc, char **argv) {
             times.add(s.first, s.second);
 
         sw.reset();
-        const std::string out = o.at("--out");
-        std::error_code ec;
-        fs::create_directories(out, ec);
-        if (ec)
-            throw Error(out + ": cannot create the directory (" + ec.message() + ")");
+        // Written aside and moved into place whole: a failure leaves no partial folder.
+        io::OutputDir out_dir(o.at("--out"));
+        const std::string out = out_dir.path();
         cv::Mat depth(res.points.size(), CV_32F), quality(res.points.size(), CV_32F),
             intensity(res.points.size(), CV_32F);
         const double full = sp.bits == 16 ? 65535.0 : 255.0;
@@ -395,7 +397,8 @@ int decode_main(int argc, char **argv) {
         rep["reasons"] = reasons;
         if (!pj.empty())
             rep["probes"] = pj;
-        io::write_text(out + "/report.json", rep.dump(2) + "\n");
+        io::write_text(out + "/report.json", json_text(rep, 2) + "\n");
+        out_dir.commit();
         std::printf("%s: %zu points, %.0f ms, peak memory %ld MiB (%s)\n", method_name(set.method),
                     npts, times.total_ms(), core::peak_rss_kib() / 1024, res.device.c_str());
         return 0;

@@ -2,6 +2,7 @@
 #include "fsi/fsi_set.hpp"
 
 #include "core/error.hpp"
+#include "io/outputs.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -384,10 +385,7 @@ void write_fsi_set(const FsiSet &s, const std::string &dir, void (*progress)(int
             progress(i + 1, n);
     }
     const std::string mp = dir + "/manifest.json";
-    std::ofstream out(mp, std::ios::binary);
-    out << manifest_json(s);
-    if (!out)
-        throw Error(mp + ": cannot write the manifest");
+    io::write_text(mp, manifest_json(s)); // checked through the close
 }
 
 } // namespace fringe::fsi

@@ -2,6 +2,7 @@
 #include "geometry/calibration.hpp"
 
 #include "core/error.hpp"
+#include "io/outputs.hpp"
 
 #include <opencv2/core/persistence.hpp>
 
@@ -194,23 +195,30 @@ Calibration load_calibration(const std::string &path) {
     return c;
 }
 
-void save_calibration(const Calibration &c, const std::string &path) {
-    cv::FileStorage fs;
-    try {
-        if (!fs.open(path, cv::FileStorage::WRITE))
-            throw Error(path + ": cannot write calibration file");
-        fs << "camera_width" << c.camera.width << "camera_height" << c.camera.height;
+std::string calibration_yaml(const Calibration &c,
+                             const std::function<void(cv::FileStorage &)> &extra) {
+    cv::FileStorage fs(".yml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
+    fs << "camera_width" << c.camera.width << "camera_height" << c.camera.height;
         fs << "camera_matrix" << cv::Mat(c.camera.K);
         fs << "camera_distortion" << cv::Mat(c.camera.dist).reshape(1, 1);
         fs << "projector_width" << c.projector.width << "projector_height" << c.projector.height;
         fs << "projector_matrix" << cv::Mat(c.projector.K);
         fs << "projector_distortion" << cv::Mat(c.projector.dist).reshape(1, 1);
         fs << "R" << cv::Mat(c.R);
-        fs << "T" << cv::Mat(c.T);
-        fs.release();
+    fs << "T" << cv::Mat(c.T);
+    if (extra)
+        extra(fs);
+    return fs.releaseAndGetString();
+}
+
+void save_calibration(const Calibration &c, const std::string &path) {
+    std::string text;
+    try {
+        text = calibration_yaml(c);
     } catch (const cv::Exception &e) {
         throw Error(path + ": cannot write calibration file (" + e.msg + ")");
     }
+    io::write_text(path, text);
 }
 
 cv::Point2d undistort_point(const Intrinsics &in, cv::Point2d pixel) {

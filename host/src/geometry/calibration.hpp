@@ -4,6 +4,7 @@
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <functional>
 #include <string>
 
 namespace fringe::geometry {
@@ -26,6 +27,11 @@ struct Calibration {
 // of the wrong shape, non-finite, or physically impossible (non-positive size or focal length,
 // R not a rotation).
 Calibration load_calibration(const std::string &path);
+// The calibration as one FileStorage YAML document; `extra` (optional) adds nodes after the
+// standard ones (e.g. projector_response).
+std::string calibration_yaml(const Calibration &calib,
+                             const std::function<void(cv::FileStorage &)> &extra = {});
+// Writes calibration_yaml whole or not at all (io::write_file): a failed write throws.
 void save_calibration(const Calibration &calib, const std::string &path);
 // Throws fringe::Error (prefixed with `where`) when the calibration is not usable.
 void validate_calibration(const Calibration &calib, const std::string &where);

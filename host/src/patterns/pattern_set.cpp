@@ -2,6 +2,7 @@
 #include "patterns/pattern_set.hpp"
 
 #include "core/error.hpp"
+#include "io/outputs.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -732,10 +733,7 @@ void write_pattern_set(const PatternSet &set, const std::string &dir) {
             throw Error(p + ": cannot write the pattern");
     }
     const std::string mp = (std::filesystem::path(dir) / "manifest.json").string();
-    std::ofstream out(mp);
-    out << manifest_json(set);
-    if (!out)
-        throw Error(mp + ": cannot write the manifest");
+    io::write_text(mp, manifest_json(set)); // checked through the close
 }
 
 } // namespace fringe::patterns

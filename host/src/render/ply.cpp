@@ -4,11 +4,14 @@
 #include "core/error.hpp"
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdint>
 #include <cstring>
 #include <fstream>
 #include <sstream>
+
+#include <sys/stat.h>
 
 namespace fringe::render {
 
@@ -127,6 +130,11 @@ class Body {
 } // namespace
 
 Mesh load_ply(const std::string &path) {
+    struct stat st {};
+    if (::stat(path.c_str(), &st) != 0)
+        throw Error(path + ": cannot open PLY file (" + std::strerror(errno) + ")");
+    if (!S_ISREG(st.st_mode))
+        throw Error(path + ": not a regular file (a PLY mesh must be a file)");
     std::ifstream in(path, std::ios::binary);
     if (!in)
         throw Error(path + ": cannot open PLY file");
@@ -191,6 +199,23 @@ Mesh load_ply(const std::string &path) {
     }
     if (!have_format)
         throw Error(path + ": header has no format line");
+    // The header's counts are bounded by the bytes that follow it: each record takes at least its
+    // fixed-size properties and list counts (binary) or two bytes per property (ASCII).
+    const std::streamoff body_start = in.tellg();
+    const long double body_bytes =
+        body_start < 0 ? 0.0L : static_cast<long double>(st.st_size - body_start);
+    long double least = 0;
+    for (const Element &e : elements) {
+        long double record = 0;
+        for (const Property &p : e.props)
+            record += binary ? static_cast<long double>(type_size(p.is_list ? p.count_type : p.type))
+                             : 2.0L;
+        least += record * static_cast<long double>(e.count);
+        if (least > body_bytes + 1)
+            throw Error(path + ": the header claims " + std::to_string(e.count) + " " + e.name +
+                        " records, more than the " + std::to_string(static_cast<long long>(body_bytes)) +
+                        " bytes after the header can hold");
+    }
 
     Mesh mesh;
     Body body(in, binary, path);
