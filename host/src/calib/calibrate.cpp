@@ -4,6 +4,7 @@
 #include "calib/capture_set.hpp"
 
 #include "core/error.hpp"
+#include "io/atomic.hpp"
 #include "core/json_text.hpp"
 
 #include <nlohmann/json.hpp>
@@ -628,8 +629,7 @@ CalibResult run_calibration(const BoardSpec &board, const std::string &patterns_
     if (!out)
         throw Error(rep + ": cannot write the report");
     const std::string pic = (dir / "calib_residuals.png").string();
-    if (!cv::imwrite(pic, residual_picture(r)))
-        throw Error(pic + ": cannot write the residual picture");
+    io::write_image(pic, residual_picture(r)); // checked to the close
     return r;
 }
 

@@ -2,6 +2,7 @@
 #include "calib/capture_set.hpp"
 
 #include "core/error.hpp"
+#include "io/atomic.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -182,8 +183,7 @@ void write_response_set(const ResponseSet &s, const std::string &dir) {
     for (size_t i = 0; i < s.levels.size(); ++i) {
         const cv::Mat m(s.height, s.width, CV_8U, cv::Scalar(s.levels[i]));
         const std::string p = (fs::path(dir) / s.files[i]).string();
-        if (!cv::imwrite(p, m))
-            throw Error(p + ": cannot write the pattern");
+        io::write_image(p, m); // checked to the close
     }
     write_text((fs::path(dir) / "manifest.json").string(), response_manifest_json(s));
 }

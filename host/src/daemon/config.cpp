@@ -201,9 +201,6 @@ void load_config_file(DaemonConfig &c, const std::string &path) {
     while (std::getline(in, line)) {
         n++;
         std::string where = path + ":" + std::to_string(n);
-        if (line.size() > kMaxValue + 256)
-            throw Error(where + ": the line is " + std::to_string(line.size()) +
-                        " bytes long (at most " + std::to_string(kMaxValue + 256) + ")");
         auto hash = line.find('#');
         if (hash != std::string::npos)
             line = line.substr(0, hash);

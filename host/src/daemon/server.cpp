@@ -557,6 +557,8 @@ struct Server::Impl {
     }
 
     void dispatch(Conn &c, const std::string &line) {
+        if (line.find('\0') != std::string::npos) // the JSON parser would stop at it
+            return refuse(c, "bad request: the line holds a NUL byte");
         json req;
         try {
             req = json::parse(line);

@@ -229,8 +229,7 @@ void write_probe(const std::string &dir, const FsiSet &set, const Spectra &sp, c
     }
     const std::string path =
         dir + "/probe_" + std::to_string(p.x) + "_" + std::to_string(p.y) + ".png";
-    if (!cv::imwrite(path, big))
-        throw Error(path + ": cannot write the probe picture");
+    io::write_image(path, big); // checked to the close
     j["picture"] = fs::path(path).filename().string();
     probes.push_back(j);
 }

@@ -2,6 +2,7 @@
 #include "fsi/fsi_set.hpp"
 
 #include "core/error.hpp"
+#include "io/atomic.hpp"
 #include "io/outputs.hpp"
 
 #include <nlohmann/json.hpp>
@@ -379,8 +380,7 @@ void write_fsi_set(const FsiSet &s, const std::string &dir, void (*progress)(int
         const cv::Mat img =
             i < s.fsi_frames ? render_frame(s, i) : coarse[static_cast<size_t>(i - s.fsi_frames)];
         const std::string p = dir + "/" + s.files[static_cast<size_t>(i)];
-        if (!cv::imwrite(p, img))
-            throw Error(p + ": cannot write the pattern");
+        io::write_image(p, img); // checked to the close
         if (progress)
             progress(i + 1, n);
     }

@@ -2,6 +2,7 @@
 #include "patterns/pattern_set.hpp"
 
 #include "core/error.hpp"
+#include "io/atomic.hpp"
 #include "io/outputs.hpp"
 
 #include <nlohmann/json.hpp>
@@ -729,8 +730,7 @@ void write_pattern_set(const PatternSet &set, const std::string &dir) {
     const auto images = render_patterns(set);
     for (size_t i = 0; i < images.size(); ++i) {
         const std::string p = (std::filesystem::path(dir) / set.files[i]).string();
-        if (!cv::imwrite(p, images[i]))
-            throw Error(p + ": cannot write the pattern");
+        io::write_image(p, images[i]); // checked to the close
     }
     const std::string mp = (std::filesystem::path(dir) / "manifest.json").string();
     io::write_text(mp, manifest_json(set)); // checked through the close
