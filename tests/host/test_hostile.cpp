@@ -442,6 +442,18 @@ void cli_rows(void **) {
          "view --cloud {t}/cloud.ply --out {t}/full.png",
          kFails,
          {"{t}/full.png"}},
+        // C.8 / C.1 (fringe scan): the daemon's option rules apply before connecting.
+        {"C.8 fringe scan --axes z",
+         "{fringe} scan --socket {t}/nobody.sock --axes z --out "
+         "{t}/sc",
+         kFails,
+         {"axes", "'z'"},
+         {"{t}/sc*"}},
+        {"C.1 fringe scan --out not UTF-8",
+         "{fringe} scan --socket {t}/nobody.sock --out "
+         "\"$(printf '{t}/\\377')\"",
+         kFails,
+         {"UTF-8"}},
         // C.9: the response joins the calibration as one document.
         {"C.9 calibrate --response --calib: one document",
          "{fringe} calibrate --response "
@@ -500,13 +512,19 @@ struct Daemon {
         }
         return fd;
     }
+    // SIGTERM, and SIGKILL when it has not ended within 10 s.
     void stop() {
-        if (pid > 0) {
-            ::kill(pid, SIGTERM);
-            int st = 0;
+        if (pid <= 0)
+            return;
+        ::kill(pid, SIGTERM);
+        int st = 0;
+        for (int i = 0; i < 200 && ::waitpid(pid, &st, WNOHANG) == 0; ++i)
+            std::this_thread::sleep_for(std::chrono::milliseconds(50));
+        if (::kill(pid, 0) == 0) {
+            ::kill(pid, SIGKILL);
             ::waitpid(pid, &st, 0);
-            pid = -1;
         }
+        pid = -1;
     }
     ~Daemon() { stop(); }
 };
@@ -603,10 +621,8 @@ int run_daemon_rows(Daemon &d, const std::vector<DaemonRow> &rows) {
         std::printf("%s %-62s %s\n", why.empty() ? "ok  " : "FAIL", r.finding, why.c_str());
         if (!why.empty()) {
             ++failed;
-            if (!d.alive()) {
-                d.stop();
-                d.start(); // the next rows are checked on their own
-            }
+            d.stop();  // a daemon that died, or is dying, is replaced:
+            d.start(); // the next rows are checked on their own
         }
     }
     return failed;

@@ -162,6 +162,13 @@ int run(int argc, char **argv) {
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     };
     if (!local) {
+        scan::request_from_json(req); // the daemon's option rules, before connecting
+        try {
+            (void)req.dump(); // strict: a name that is not UTF-8 cannot travel as JSON
+        } catch (const json::exception &) {
+            throw Error("--out: the folder name is not valid UTF-8, which the daemon's JSON "
+                        "protocol cannot carry (use --local)");
+        }
         req["cmd"] = "scan";
         json fin = daemon::call_daemon(socket, req, [&](const json &j) {
             if (j.value("event", "") == "progress")
