@@ -104,7 +104,6 @@ std::vector<std::string> read_manifest(const std::string &dir, cv::Size &project
     return files;
 }
 
-
 int run_render(int argc, char **argv) {
     std::string scene_arg, calib_path, patterns_dir, out_dir, write_rig;
     fringe::render::RenderOptions opt = fringe::render::standard_options();

@@ -101,8 +101,8 @@ int response_main(const Args &a) {
     const std::string pat = a.get("--patterns"), dir = a.get("--frames"), out = a.get("--out");
     const ResponseSet set = load_response_set(pat);
     const io::FrameStack frames = io::load_frames(dir, static_cast<int>(set.levels.size()));
-    if (a.has("--calib"))
-        geometry::load_calibration(a.get("--calib")); // a bad calibration before anything is written
+    if (a.has("--calib")) // a bad calibration fails before anything is written
+        geometry::load_calibration(a.get("--calib"));
     const ResponseResult r = measure_response(set, frames, dir);
     write_response(r.table, out);
     if (a.has("--calib"))

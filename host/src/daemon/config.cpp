@@ -16,7 +16,7 @@ namespace fringe::daemon {
 
 namespace {
 
-constexpr size_t kMaxValue = 4096;           // longer than any path or URI a setting takes
+constexpr size_t kMaxValue = 4096;          // longer than any path or URI a setting takes
 constexpr long long kMaxFile = 1024 * 1024; // a configuration file is a page of text
 
 // A value as quoted in a message: at most 60 bytes of it.
@@ -103,8 +103,7 @@ void apply_setting(DaemonConfig &c, const std::string &key, const std::string &v
     } else if (key == "method") {
         scan::check_method(value, where + ": method");
         c.method = value;
-    }
-    else if (key == "exposure_us")
+    } else if (key == "exposure_us")
         c.exposure_us = to_int(value, key, where, 1, 10000000);
     else if (key == "max_retries")
         c.max_retries = to_int(value, key, where, 0, 20);
@@ -129,8 +128,7 @@ void apply_setting(DaemonConfig &c, const std::string &key, const std::string &v
     } else if (key == "camera") {
         check_camera(value, where);
         s.camera = value;
-    }
-    else if (key == "calibration")
+    } else if (key == "calibration")
         s.calibration = value;
     else if (key == "link_timeout_ms")
         s.link_timeout_ms = to_int(value, key, where, 10, 60000);
@@ -141,8 +139,7 @@ void apply_setting(DaemonConfig &c, const std::string &key, const std::string &v
     else if (key == "camera_format") {
         one_of(value, key, where, {"auto", "grey", "y10", "y16", "yuyv", "raw", "mono"});
         cam.format = value;
-    }
-    else if (key == "camera_exposure_us")
+    } else if (key == "camera_exposure_us")
         cam.exposure_us = to_int(value, key, where, 0, 10000000);
     else if (key == "camera_gain")
         cam.gain = to_int(value, key, where, 0, 100000);
@@ -153,8 +150,7 @@ void apply_setting(DaemonConfig &c, const std::string &key, const std::string &v
     else if (key == "sim_binary") {
         not_empty(value, key, where);
         s.sim_binary = value;
-    }
-    else if (key == "sim_width")
+    } else if (key == "sim_width")
         s.sim_width = to_int(value, key, where, 16, 4096);
     else if (key == "sim_height")
         s.sim_height = to_int(value, key, where, 16, 4096);

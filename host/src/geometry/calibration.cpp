@@ -199,12 +199,12 @@ std::string calibration_yaml(const Calibration &c,
                              const std::function<void(cv::FileStorage &)> &extra) {
     cv::FileStorage fs(".yml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
     fs << "camera_width" << c.camera.width << "camera_height" << c.camera.height;
-        fs << "camera_matrix" << cv::Mat(c.camera.K);
-        fs << "camera_distortion" << cv::Mat(c.camera.dist).reshape(1, 1);
-        fs << "projector_width" << c.projector.width << "projector_height" << c.projector.height;
-        fs << "projector_matrix" << cv::Mat(c.projector.K);
-        fs << "projector_distortion" << cv::Mat(c.projector.dist).reshape(1, 1);
-        fs << "R" << cv::Mat(c.R);
+    fs << "camera_matrix" << cv::Mat(c.camera.K);
+    fs << "camera_distortion" << cv::Mat(c.camera.dist).reshape(1, 1);
+    fs << "projector_width" << c.projector.width << "projector_height" << c.projector.height;
+    fs << "projector_matrix" << cv::Mat(c.projector.K);
+    fs << "projector_distortion" << cv::Mat(c.projector.dist).reshape(1, 1);
+    fs << "R" << cv::Mat(c.R);
     fs << "T" << cv::Mat(c.T);
     if (extra)
         extra(fs);

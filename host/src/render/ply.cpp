@@ -208,12 +208,14 @@ Mesh load_ply(const std::string &path) {
     for (const Element &e : elements) {
         long double record = 0;
         for (const Property &p : e.props)
-            record += binary ? static_cast<long double>(type_size(p.is_list ? p.count_type : p.type))
-                             : 2.0L;
+            record += binary
+                          ? static_cast<long double>(type_size(p.is_list ? p.count_type : p.type))
+                          : 2.0L;
         least += record * static_cast<long double>(e.count);
         if (least > body_bytes + 1)
             throw Error(path + ": the header claims " + std::to_string(e.count) + " " + e.name +
-                        " records, more than the " + std::to_string(static_cast<long long>(body_bytes)) +
+                        " records, more than the " +
+                        std::to_string(static_cast<long long>(body_bytes)) +
                         " bytes after the header can hold");
     }
 
