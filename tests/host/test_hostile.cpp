@@ -221,6 +221,8 @@ int group_setup(void **) {
     write_file(g_tmp + "/format.conf", "camera_format = bogus\n");
     write_file(g_tmp + "/camera.conf", "\n\ncamera = webcam\n");
     fs::copy_file(g_tmp + "/rig.yml", g_tmp + "/calib_resp.yml");
+    fs::create_directories(g_tmp + "/existing");
+    write_file(g_tmp + "/existing/keep.txt", "not the decoder's\n");
     return 0;
 }
 
@@ -384,6 +386,23 @@ void cli_rows(void **) {
                      return std::string("dec_ok/") + f + " missing";
              return std::string();
          }},
+        {"C.4 decode into a folder with other files keeps them",
+         kDecode + "{t}/existing",
+         0,
+         {},
+         {"{t}/existing.partial*"},
+         [] {
+             for (const char *f : {"keep.txt", "cloud.ply", "report.json"})
+                 if (!fs::is_regular_file(g_tmp + "/existing/" + f))
+                     return std::string("existing/") + f + " missing";
+             return std::string();
+         }},
+        {"C.4 patterns --method fsi-local on a full disk",
+         full_disk(1) + "{fringe} patterns "
+                        "--method fsi-local --projector 640x360 --out {t}/fsi_full",
+         kFails,
+         {"{t}/fsi_full"},
+         {"{t}/fsi_full*"}},
         {"C.4 --out naming a file",
          kDecode + "{t}/cloud.ply",
          kFails,
@@ -487,7 +506,7 @@ struct Daemon {
                     "log_level=7", static_cast<char *>(nullptr));
             ::_exit(127);
         }
-        for (int i = 0; i < 400; ++i) { // up to 20 s for the sim bench
+        for (int i = 0; i < 1200; ++i) { // up to 60 s for the sim bench (under valgrind)
             const int fd = alive() ? connect_fd() : -1;
             if (fd >= 0) {
                 ::close(fd);
