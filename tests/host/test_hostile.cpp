@@ -610,7 +610,7 @@ std::string status_answers(Daemon &d) {
 }
 
 struct DaemonRow {
-    const char *finding;
+    std::string finding;
     std::string bytes; // sent as is (a request line ends with \n)
     std::string error; // the final reply has ok false and an error holding this
 };
@@ -637,7 +637,7 @@ int run_daemon_rows(Daemon &d, const std::vector<DaemonRow> &rows) {
         }
         if (why.empty())
             why = status_answers(d);
-        std::printf("%s %-62s %s\n", why.empty() ? "ok  " : "FAIL", r.finding, why.c_str());
+        std::printf("%s %-62s %s\n", why.empty() ? "ok  " : "FAIL", r.finding.c_str(), why.c_str());
         if (!why.empty()) {
             ++failed;
             d.stop();  // a daemon that died, or is dying, is replaced:
@@ -722,6 +722,40 @@ void daemon_rows(void **) {
         {"C.8 scan ftp on axis y",
          "{\"cmd\":\"scan\",\"method\":\"ftp\",\"axes\":\"y\",\"out\":\"c8d\"}\n", "ftp"},
     };
+    // C.1: JSON of a wrong type in every field of scan and calib-pose.
+    const char *wrong_string[] = {"5", "[]", "{}", "null", "true"};
+    const char *wrong_integer[] = {"\"1\"", "1.5", "true", "null", "[]", "1e300"};
+    const char *wrong_flag[] = {"1", "\"true\"", "null", "{}"};
+    struct Field {
+        const char *cmd, *name;
+        const char *const *wrong;
+        size_t n;
+    };
+    const std::string prefix_pose = "\"views\":\"v\",\"board\":\"checker:7x5:8\",";
+    std::vector<Field> fields;
+    for (const char *f : {"method", "axes", "device", "out"})
+        fields.push_back({"scan", f, wrong_string, 5});
+    for (const char *f :
+         {"exposure_us", "period_us", "dead_time_us", "max_retries", "frame_timeout_ms"}) {
+        fields.push_back({"scan", f, wrong_integer, 6});
+        fields.push_back({"calib-pose", f, wrong_integer, 6});
+    }
+    for (const char *f : {"keep_frames", "require_strobe", "overwrite"})
+        fields.push_back({"scan", f, wrong_flag, 4});
+    fields.push_back({"calib-pose", "require_strobe", wrong_flag, 4});
+    fields.push_back({"calib-pose", "min_poses", wrong_integer, 6});
+    fields.push_back({"calib-pose", "board", wrong_string, 5});
+    for (const auto &f : fields)
+        for (size_t i = 0; i < f.n; ++i) {
+            const bool pose = !std::strcmp(f.cmd, "calib-pose");
+            std::string pre = pose ? prefix_pose : std::string();
+            if (pose && !std::strcmp(f.name, "board"))
+                pre = "\"views\":\"v\",";
+            rows.push_back({"C.1 " + std::string(f.cmd) + " " + f.name + " = " + f.wrong[i],
+                            "{\"cmd\":\"" + std::string(f.cmd) + "\"," + pre + "\"" + f.name +
+                                "\":" + f.wrong[i] + "}\n",
+                            f.name});
+        }
     const int failed = run_daemon_rows(d, rows);
     int left = 0;
     for (const char *f : {"c8a", "c8b", "c8c", "c8d", "a"})
