@@ -767,9 +767,22 @@ void daemon_rows(void **) {
 
     // C.1: an output_dir that is not UTF-8, then status.
     Daemon odd("odd", g_tmp + "/scans-\xff\xfe");
-    const std::string why = status_answers(odd);
+    std::string why = status_answers(odd);
     std::printf("%s %-62s %s\n", why.empty() ? "ok  " : "FAIL", "C.1 non-UTF-8 output_dir, status",
                 why.c_str());
+    // ... and a scan into it: the reply and report.json carry the name as U+FFFD, the folder
+    // keeps its bytes.
+    const auto scan = exchange(odd, "{\"cmd\":\"scan\",\"out\":\"s1\"}\n");
+    std::string scan_why;
+    if (scan.empty() || !scan.back().value("ok", false))
+        scan_why = "scan failed: " + (scan.empty() ? std::string("no reply") : scan.back().dump());
+    else if (scan.back().value("out", "").find("\xef\xbf\xbd") == std::string::npos)
+        scan_why = "out lacks U+FFFD: " + scan.back().value("out", "");
+    else if (!fs::is_regular_file(odd.out + "/s1/report.json"))
+        scan_why = odd.out + "/s1/report.json missing";
+    std::printf("%s %-62s %s\n", scan_why.empty() ? "ok  " : "FAIL",
+                "C.1 non-UTF-8 output_dir, a scan", scan_why.c_str());
+    why += scan_why;
     odd.stop();
     assert_int_equal(failed + left + !why.empty(), 0);
 }
