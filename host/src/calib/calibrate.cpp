@@ -4,6 +4,8 @@
 #include "calib/capture_set.hpp"
 
 #include "core/error.hpp"
+#include "io/atomic.hpp"
+#include "core/json_text.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/calib3d.hpp>
@@ -516,7 +518,7 @@ std::string report_json(const CalibResult &r, const BoardSpec &board) {
     j["views_used"] = used;
     j["views"] = views;
     j["rejected"] = rejected;
-    return j.dump(2) + "\n";
+    return json_text(j, 2) + "\n";
 }
 
 cv::Mat residual_picture(const CalibResult &r, double *scale_used) {
@@ -627,8 +629,7 @@ CalibResult run_calibration(const BoardSpec &board, const std::string &patterns_
     if (!out)
         throw Error(rep + ": cannot write the report");
     const std::string pic = (dir / "calib_residuals.png").string();
-    if (!cv::imwrite(pic, residual_picture(r)))
-        throw Error(pic + ": cannot write the residual picture");
+    io::write_image(pic, residual_picture(r)); // checked to the close
     return r;
 }
 

@@ -2,6 +2,8 @@
 #include "fsi/fsi_set.hpp"
 
 #include "core/error.hpp"
+#include "io/atomic.hpp"
+#include "io/outputs.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -378,16 +380,12 @@ void write_fsi_set(const FsiSet &s, const std::string &dir, void (*progress)(int
         const cv::Mat img =
             i < s.fsi_frames ? render_frame(s, i) : coarse[static_cast<size_t>(i - s.fsi_frames)];
         const std::string p = dir + "/" + s.files[static_cast<size_t>(i)];
-        if (!cv::imwrite(p, img))
-            throw Error(p + ": cannot write the pattern");
+        io::write_image(p, img); // checked to the close
         if (progress)
             progress(i + 1, n);
     }
     const std::string mp = dir + "/manifest.json";
-    std::ofstream out(mp, std::ios::binary);
-    out << manifest_json(s);
-    if (!out)
-        throw Error(mp + ": cannot write the manifest");
+    io::write_text(mp, manifest_json(s)); // checked through the close
 }
 
 } // namespace fringe::fsi
