@@ -3,6 +3,7 @@
 // method's frames rendered once.
 #include "core/error.hpp"
 #include "decode/pipeline.hpp"
+#include "host/gray_sets.hpp"
 #include "patterns/pattern_set.hpp"
 #include "render/renderer.hpp"
 
@@ -170,6 +171,17 @@ void gray_psp_meets_its_bound(void **) {
     check(m, 0.02, 0.03, 0.95, 0.5, "gray-psp");
 }
 
+// Captures without inverse patterns (each bit against a per-pixel threshold) meet the bounds
+// of the complementary sets: gray against (white + black) / 2; gray-psp against the mean A of
+// its phase level, with no white or black frame at all.
+void gray_without_inverse_meets_the_bounds(void **) {
+    const auto gray = testing::without_inverse(patterns::make_gray(1280, 720, {}));
+    check(run(gray.set, 1.0, "gray, no inverse"), 0.1, 0.25, 0.90, 1.5, "gray, no inverse");
+    const auto gp = testing::without_inverse(patterns::make_gray_psp(1280, 720, {}, {}), false);
+    check(run(gp.set, 1.0, "gray-psp, no inverse/white/black"), 0.02, 0.03, 0.95, 0.5,
+          "gray-psp, no inverse, white or black");
+}
+
 void heterodyne_meets_its_bound(void **) {
     const Metrics m = run(patterns::make_heterodyne(1280, 720, patterns::HeterodyneOptions{}, {}),
                           1.0, "heterodyne");
@@ -231,6 +243,7 @@ int main() {
         cmocka_unit_test(psp_default_meets_the_spec),
         cmocka_unit_test(gray_meets_its_bound),
         cmocka_unit_test(gray_psp_meets_its_bound),
+        cmocka_unit_test(gray_without_inverse_meets_the_bounds),
         cmocka_unit_test(heterodyne_meets_its_bound),
         cmocka_unit_test(ftp_meets_its_bound),
         cmocka_unit_test(gamma_compensation_restores_psp),

@@ -4,6 +4,7 @@
 // sitting on a threshold). Also: the program binary cache.
 #include "core/error.hpp"
 #include "decode/decoder.hpp"
+#include "host/gray_sets.hpp"
 #include "io/frames.hpp"
 #include "ocl/ocl_decode.hpp"
 #include "ocl/runtime.hpp"
@@ -268,6 +269,38 @@ void gray_kernels_match_reference(void **) {
     }
 }
 
+// The same fixtures read as captures without inverse patterns (the inverse frames dropped):
+// each bit against (white + black) / 2, or against the phase level's mean A for gray-psp, with
+// and without the white and black frames.
+void gray_without_inverse_kernels_match_reference(void **) {
+    ocl::Runtime *rt = runtime();
+    if (!rt)
+        skip();
+    {
+        const Fixture f = load("gray");
+        const testing::DerivedSet d = testing::without_inverse(f.set);
+        const io::FrameStack fr = testing::pick_frames(f.frames, d.source);
+        cv::Mat code1, r1, code2, r2;
+        decode::gray_reference(d.set, d.set.gray[0], fr, {}, code1, r1);
+        ocl::gray(*rt, d.set, d.set.gray[0], fr, {}, code2, r2);
+        cv::Mat c1, c2;
+        code1.convertTo(c1, CV_32F);
+        code2.convertTo(c2, CV_32F);
+        compare(c1, r1, c2, r2, "gray without inverse");
+    }
+    for (bool wb : {true, false}) {
+        const Fixture f = load("gray-psp");
+        const testing::DerivedSet d = testing::without_inverse(f.set, wb);
+        const io::FrameStack fr = testing::pick_frames(f.frames, d.source);
+        cv::Mat c1, m1, ph1, a1, r1, c2, m2, ph2, a2, r2;
+        decode::gray_psp_reference(d.set, Axis::X, fr, {}, c1, m1, ph1, a1, r1);
+        ocl::gray_psp(*rt, d.set, Axis::X, fr, {}, c2, m2, ph2, a2, r2);
+        compare(c1, r1, c2, r2,
+                wb ? "gray-psp without inverse" : "gray-psp without inverse, white and black", m1,
+                m2);
+    }
+}
+
 void program_binary_is_cached(void **) {
     ocl::Runtime *rt = runtime();
     if (!rt)
@@ -301,6 +334,7 @@ int main() {
         cmocka_unit_test(mixed_pixels_kernel_matches_reference),
         cmocka_unit_test(heterodyne_kernel_matches_reference),
         cmocka_unit_test(gray_kernels_match_reference),
+        cmocka_unit_test(gray_without_inverse_kernels_match_reference),
         cmocka_unit_test(program_binary_is_cached),
     };
     const int rc = cmocka_run_group_tests_name("ocl", tests, nullptr, nullptr);

@@ -3,6 +3,7 @@
 // identical projector decode every pixel to itself, on the C++ reference and on OpenCL).
 #include "core/error.hpp"
 #include "decode/decoder.hpp"
+#include "host/gray_sets.hpp"
 #include "decode/phase.hpp"
 #include "ocl/runtime.hpp"
 #include "patterns/pattern_set.hpp"
@@ -253,6 +254,51 @@ void round_trip_every_method(void **) {
     }
 }
 
+// Gray blocks without inverse patterns: the manifest key, the frame count, the images, and
+// the round trip (each bit decided against (white + black) / 2, or against the mean A of the
+// phase level for gray-psp, with or without white and black frames).
+void gray_without_inverse(void **) {
+    const PatternSet full = make_gray(300, 20, gray_xy());
+    const testing::DerivedSet d = testing::without_inverse(full);
+    const std::string text = manifest_json(d.set);
+    assert_non_null(std::strstr(text.c_str(), "\"inverse\": false"));
+    assert_null(std::strstr(manifest_json(full).c_str(), "\"inverse\""));
+    const PatternSet back = parse_manifest(text, "m.json");
+    assert_false(back.gray[0].inverse);
+    assert_false(back.gray[1].inverse);
+    assert_int_equal(expected_frames(back, "m.json"), 2 + 9 + 5);
+    // Frame first_frame + j shows bit j: the pattern of the full set's frame first + 2 j.
+    const auto a = render_patterns(full), b = render_patterns(back);
+    assert_int_equal(b.size(), d.source.size());
+    for (size_t i = 0; i < b.size(); ++i)
+        assert_int_equal(cv::norm(a[static_cast<size_t>(d.source[i])], b[i], cv::NORM_INF), 0);
+    // The key is a boolean; a block without inverse counts its bits once.
+    nlohmann::json j = nlohmann::json::parse(text);
+    j["gray"][0]["inverse"] = "no";
+    assert_non_null(std::strstr(error_of(j.dump()).c_str(), "gray[0]: field \"inverse\""));
+    j["gray"][0]["inverse"] = true;
+    assert_non_null(std::strstr(error_of(j.dump()).c_str(), "has two roles"));
+    // gray needs white and black; gray-psp without inverse thresholds against its phase level.
+    const testing::DerivedSet nowb = testing::without_inverse(full, false);
+    assert_non_null(
+        std::strstr(error_of(manifest_json(nowb.set)).c_str(), "needs \"white_frame\""));
+    const testing::DerivedSet gp =
+        testing::without_inverse(make_gray_psp(300, 20, gray_psp_xy(), {}), false);
+    assert_int_equal(parse_manifest(manifest_json(gp.set), "m.json").white_frame, -1);
+
+    std::vector<decode::Device> devs = {decode::Device::CpuRef};
+    if (ocl::Runtime::get())
+        devs.push_back(decode::Device::OpenCL);
+    for (auto dev : devs) {
+        check_round_trip(d.set, dev, 0.0, "gray without inverse");
+        check_round_trip(testing::without_inverse(make_gray_psp(200, 40, gray_psp_xy(), {})).set,
+                         dev, 0.02, "gray-psp without inverse");
+        check_round_trip(
+            testing::without_inverse(make_gray_psp(200, 40, gray_psp_xy(), {}), false).set, dev,
+            0.02, "gray-psp without inverse, white and black");
+    }
+}
+
 void bad_generation_options_are_rejected(void **) {
     int errors = 0;
     auto expect_error = [&](const std::function<void()> &f) {
@@ -294,6 +340,7 @@ int main() {
         cmocka_unit_test(manifest_errors_name_the_field),
         cmocka_unit_test(compensation_inverts_the_response),
         cmocka_unit_test(round_trip_every_method),
+        cmocka_unit_test(gray_without_inverse),
         cmocka_unit_test(bad_generation_options_are_rejected),
     };
     return cmocka_run_group_tests_name("patterns", tests, nullptr, nullptr);

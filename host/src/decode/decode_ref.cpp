@@ -336,6 +336,19 @@ void heterodyne_reference(const PatternSet &set, Axis axis, const io::FrameStack
     }
 }
 
+// The phase level that gives a gray-psp block its signal checks and, without inverse patterns,
+// its bit threshold (the level's mean A); null for the gray method.
+namespace {
+const PhaseLevel *threshold_level(const PatternSet &set, const patterns::GrayBlock &g) {
+    if (set.method != patterns::Method::GrayPsp)
+        return nullptr;
+    for (const auto &l : set.levels)
+        if (l.axis == g.axis)
+            return &l;
+    return nullptr;
+}
+} // namespace
+
 void gray_reference(const PatternSet &set, const patterns::GrayBlock &g,
                     const io::FrameStack &frames, const DecodeParams &p, cv::Mat &code,
                     cv::Mat &reason) {
@@ -344,24 +357,43 @@ void gray_reference(const PatternSet &set, const patterns::GrayBlock &g,
     reason.create(sz, CV_8U);
     const float full = static_cast<float>(frames.full_scale());
     const int extent = extent_of(set, g.axis);
+    const bool has_wb = set.white_frame >= 0 && set.black_frame >= 0;
+    const PhaseLevel *level = threshold_level(set, g);
+    if (!has_wb && !level)
+        throw Error("gray: no white and black frames and no phase level to threshold against");
+    const LevelCoeffs lc = level ? coeffs_for(*level) : LevelCoeffs{nullptr, false, {}};
     RowSet rs;
     for (int y = 0; y < sz.height; ++y) {
         rs.load(frames, y);
         for (int x = 0; x < sz.width; ++x) {
-            const float white = rs.at(set.white_frame, x), black = rs.at(set.black_frame, x);
-            const float contrast = white - black;
             std::uint8_t r = kValid;
-            if (white >= full)
-                r = kSaturated;
-            else if (white < static_cast<float>(p.shadow_level) * full)
-                r = kShadow;
-            else if (contrast < static_cast<float>(p.min_modulation) * full)
-                r = kLowModulation;
+            float white = 0, black = 0, thr = 0, contrast = 0;
+            if (has_wb) {
+                white = rs.at(set.white_frame, x);
+                black = rs.at(set.black_frame, x);
+                contrast = white - black;
+                thr = 0.5f * (white + black);
+                if (white >= full)
+                    r = kSaturated;
+                else if (white < static_cast<float>(p.shadow_level) * full)
+                    r = kShadow;
+                else if (contrast < static_cast<float>(p.min_modulation) * full)
+                    r = kLowModulation;
+            }
+            if (level && (!g.inverse || !has_wb)) {
+                const LevelEval e = eval_level(lc, rs, x, full, false);
+                thr = e.bg;
+                if (!has_wb)
+                    contrast = 2.0f * e.mod;
+            }
             int bits = 0, ambiguous = 0;
             const float amb = static_cast<float>(p.gray_ambiguity) * contrast;
             for (int b = 0; b < g.bits; ++b) {
-                const float d =
-                    rs.at(g.first_frame + 2 * b, x) - rs.at(g.first_frame + 2 * b + 1, x);
+                // Without an inverse the bit is read against the threshold: twice the distance
+                // is on the scale of pattern minus inverse.
+                const float d = g.inverse ? rs.at(g.first_frame + 2 * b, x) -
+                                                rs.at(g.first_frame + 2 * b + 1, x)
+                                          : 2.0f * (rs.at(g.first_frame + b, x) - thr);
                 bits = (bits << 1) | (d > 0 ? 1 : 0);
                 ambiguous += std::fabs(d) < amb;
             }

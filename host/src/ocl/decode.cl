@@ -221,30 +221,45 @@ __kernel void heterodyne_decode(__global const uchar *fr, int is16, int npix,
     reason[i] = r;
 }
 
-// Gray code with inverse patterns. prm: full, extent, shadow, minmod, ambiguity.
-// ip: white frame, black frame, first frame, bits, unit. code: index or -1.
+// Gray code (decode::gray_reference). prm: full, extent, shadow, minmod, ambiguity.
+// ip: white frame, black frame (-1: none), first frame, bits, unit, inverse (0/1), use_level
+// (1: `level` gives the threshold A when there is no inverse, and the contrast 2 B when there
+// are no white and black frames). code: index or -1.
 __kernel void gray_decode(__global const uchar *fr, int is16, int npix, __global const int *ip,
-                          __global const float *prm, __global int *code, __global uchar *reason) {
+                          __global const float *prm, int4 level, __global const float *coef,
+                          __global int *code, __global uchar *reason) {
     const int gi = get_global_id(0);
     if (gi >= npix)
         return;
     const size_t i = (size_t)gi, n = (size_t)npix;
     const float full = prm[0];
-    const float white = sample(fr, is16, (size_t)ip[0] * n + i);
-    const float black = sample(fr, is16, (size_t)ip[1] * n + i);
-    const float contrast = white - black;
+    const int has_wb = ip[0] >= 0 && ip[1] >= 0, inverse = ip[5];
     uchar r = R_VALID;
-    if (white >= full)
-        r = R_SATURATED;
-    else if (white < prm[2] * full)
-        r = R_SHADOW;
-    else if (contrast < prm[3] * full)
-        r = R_LOWMOD;
+    float thr = 0.0f, contrast = 0.0f;
+    if (has_wb) {
+        const float white = sample(fr, is16, (size_t)ip[0] * n + i);
+        const float black = sample(fr, is16, (size_t)ip[1] * n + i);
+        contrast = white - black;
+        thr = 0.5f * (white + black);
+        if (white >= full)
+            r = R_SATURATED;
+        else if (white < prm[2] * full)
+            r = R_SHADOW;
+        else if (contrast < prm[3] * full)
+            r = R_LOWMOD;
+    }
+    if (ip[6] && (!inverse || !has_wb)) {
+        const level_eval e = eval_level(fr, is16, n, i, level, coef, full);
+        thr = e.bg;
+        if (!has_wb)
+            contrast = 2.0f * e.mod;
+    }
     int bits = 0, ambiguous = 0;
     const float amb = prm[4] * contrast;
     for (int b = 0; b < ip[3]; ++b) {
-        const float d = sample(fr, is16, (size_t)(ip[2] + 2 * b) * n + i) -
-                        sample(fr, is16, (size_t)(ip[2] + 2 * b + 1) * n + i);
+        const float d = inverse ? sample(fr, is16, (size_t)(ip[2] + 2 * b) * n + i) -
+                                      sample(fr, is16, (size_t)(ip[2] + 2 * b + 1) * n + i)
+                                : 2.0f * (sample(fr, is16, (size_t)(ip[2] + b) * n + i) - thr);
         bits = (bits << 1) | (d > 0.0f ? 1 : 0);
         ambiguous += fabs(d) < amb;
     }

@@ -440,15 +440,30 @@ void heterodyne(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSt
 static void gray_on(Runtime &rt, const PatternSet &set, const patterns::GrayBlock &g,
                     FrameBuffer &fb, double full, const decode::DecodeParams &p, cv::Mat &code,
                     cv::Mat &reason, Buffer &bcode, Buffer &breason) {
-    const std::vector<cl_int> ip = {set.white_frame, set.black_frame, g.first_frame, g.bits,
-                                    g.unit};
+    // gray-psp: the axis's phase level gives the threshold without inverse patterns (and the
+    // contrast without white and black frames), as in decode::gray_reference.
+    std::vector<const PhaseLevel *> lv;
+    if (set.method == patterns::Method::GrayPsp)
+        lv = axis_levels(set, g.axis);
+    if (lv.size() > 1)
+        lv.resize(1);
+    if (lv.empty() && (set.white_frame < 0 || set.black_frame < 0))
+        throw Error("gray: no white and black frames and no phase level to threshold against");
+    const LevelTables t = level_tables(lv);
+    const std::vector<cl_int> ip = {set.white_frame, set.black_frame,   g.first_frame,     g.bits,
+                                    g.unit,          g.inverse ? 1 : 0, lv.empty() ? 0 : 1};
     const std::vector<float> prm = {
         static_cast<float>(full), static_cast<float>(extent_of(set, g.axis)),
         static_cast<float>(p.shadow_level), static_cast<float>(p.min_modulation),
         static_cast<float>(p.gray_ambiguity)};
-    Buffer bip, bprm;
+    Buffer bip, bprm, bcoef;
     make_input(rt, bip, ip.data(), ip.size() * sizeof(cl_int));
     make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
+    cl_int4 level{};
+    if (!lv.empty()) {
+        level = t.levels[0];
+        make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
+    }
     make_output(rt, bcode, code);
     make_output(rt, breason, reason);
     cl_kernel k = rt.kernel("gray_decode");
@@ -457,8 +472,10 @@ static void gray_on(Runtime &rt, const PatternSet &set, const patterns::GrayBloc
     arg(k, 2, static_cast<cl_int>(fb.npix));
     arg_mem(k, 3, bip);
     arg_mem(k, 4, bprm);
-    arg_mem(k, 5, bcode);
-    arg_mem(k, 6, breason);
+    arg(k, 5, level);
+    arg_mem(k, 6, bcoef);
+    arg_mem(k, 7, bcode);
+    arg_mem(k, 8, breason);
     launch(rt, k, fb.npix);
     check(clFinish(rt.queue()), "clFinish");
 }

@@ -371,8 +371,12 @@ std::vector<cv::Mat> render_patterns(const PatternSet &s) {
                     row[x] = ((code >> (g.bits - 1 - b)) & 1) ? 255 : 0;
                 }
             }
-            out[static_cast<size_t>(g.first_frame + 2 * b)] = m;
-            out[static_cast<size_t>(g.first_frame + 2 * b + 1)] = 255 - m;
+            if (g.inverse) {
+                out[static_cast<size_t>(g.first_frame + 2 * b)] = m;
+                out[static_cast<size_t>(g.first_frame + 2 * b + 1)] = 255 - m;
+            } else {
+                out[static_cast<size_t>(g.first_frame + b)] = m;
+            }
         }
     }
     if (s.white_frame >= 0)
@@ -419,11 +423,15 @@ std::string manifest_json(const PatternSet &s) {
     }
     if (!s.gray.empty()) {
         json gv = json::array();
-        for (const auto &g : s.gray)
-            gv.push_back({{"axis", axis_name(g.axis)},
-                          {"bits", g.bits},
-                          {"unit", g.unit},
-                          {"first_frame", g.first_frame}});
+        for (const auto &g : s.gray) {
+            json b = {{"axis", axis_name(g.axis)},
+                      {"bits", g.bits},
+                      {"unit", g.unit},
+                      {"first_frame", g.first_frame}};
+            if (!g.inverse)
+                b["inverse"] = false;
+            gv.push_back(b);
+        }
         j["gray"] = gv;
     }
     if (s.white_frame >= 0)
@@ -566,6 +574,11 @@ PatternSet parse_manifest(const std::string &text, const std::string &where) {
             g.bits = get_int(gv[i], "bits", w, 1, 16);
             g.unit = get_int(gv[i], "unit", w, 1, 16384);
             g.first_frame = get_int(gv[i], "first_frame", w, 0, 100000);
+            if (gv[i].contains("inverse")) {
+                if (!gv[i]["inverse"].is_boolean())
+                    throw Error(w + ": field \"inverse\" must be true or false");
+                g.inverse = gv[i]["inverse"].get<bool>();
+            }
             s.gray.push_back(g);
         }
     }
@@ -674,9 +687,12 @@ PatternSet parse_manifest(const std::string &text, const std::string &where) {
     for (const auto &l : s.levels)
         if (std::find(axes.begin(), axes.end(), l.axis) == axes.end())
             throw Error(where + ": a level codes axis " + axis_name(l.axis) + " not in \"axes\"");
-    if ((s.method == Method::Gray || s.method == Method::GrayPsp) &&
-        (s.white_frame < 0 || s.black_frame < 0))
+    // gray-psp takes its signal checks (and, without inverse patterns, the bit threshold) from
+    // the phase level, so white and black frames are optional there, but come as a pair.
+    if (s.method == Method::Gray && (s.white_frame < 0 || s.black_frame < 0))
         throw Error(where + ": " + method + " needs \"white_frame\" and \"black_frame\"");
+    if (s.method == Method::GrayPsp && (s.white_frame < 0) != (s.black_frame < 0))
+        throw Error(where + ": \"white_frame\" and \"black_frame\" go together");
     expected_frames(s, where);
     return s;
 }
@@ -696,7 +712,7 @@ int expected_frames(const PatternSet &s, const std::string &where) {
     for (const auto &l : s.levels)
         mark(l.first_frame, l.steps, "phase level");
     for (const auto &g : s.gray)
-        mark(g.first_frame, 2 * g.bits, "gray block");
+        mark(g.first_frame, g.inverse ? 2 * g.bits : g.bits, "gray block");
     mark(s.white_frame, 1, "white");
     mark(s.black_frame, 1, "black");
     mark(s.carrier_frame, 1, "carrier");

@@ -28,13 +28,16 @@ struct PhaseLevel {
     int first_frame = 0;
 };
 
-// Gray code with inverse patterns: code index m = floor(c / unit); frames first_frame + 2 j and
-// first_frame + 2 j + 1 show bit j (most significant first) of m ^ (m >> 1) and its inverse.
+// Gray code: code index m = floor(c / unit). With inverse patterns, frames first_frame + 2 j and
+// first_frame + 2 j + 1 show bit j (most significant first) of m ^ (m >> 1) and its inverse;
+// without (`inverse` false, as many foreign captures are), frame first_frame + j shows bit j and
+// the decoder decides it against a per-pixel threshold (see host/src/decode/README.md).
 struct GrayBlock {
     Axis axis = Axis::X;
     int bits = 0;
     int unit = 1; // projector pixels per code index
     int first_frame = 0;
+    bool inverse = true; // manifest key "inverse", written only when false
 };
 
 // Projector response compensation applied when the patterns were made: a sinusoid value v is
