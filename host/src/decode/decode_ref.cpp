@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 
 namespace fringe::decode {
@@ -347,7 +348,62 @@ const PhaseLevel *threshold_level(const PatternSet &set, const patterns::GrayBlo
             return &l;
     return nullptr;
 }
+
+// Noise model of one sample I (DN): variance read^2 + I full / full_well (read noise and shot
+// noise of the signal level; see README.md, "Gray code").
+struct GrayNoise {
+    float read2 = 0, shot = 0;
+    float var(float i) const { return read2 + std::fmax(i, 0.0f) * shot; }
+};
+GrayNoise gray_noise(const DecodeParams &p, float full) {
+    GrayNoise n;
+    const float r = static_cast<float>(p.gray_read_noise) * full;
+    n.read2 = r * r;
+    n.shot = p.gray_full_well > 0 ? full / static_cast<float>(p.gray_full_well) : 0.0f;
+    return n;
+}
+
+// Signal of Gray bit b (most significant first) at pixel x: d > 0 reads 1; var is its noise
+// variance. With inverse patterns d = I - I_inv; without, d = 2 (I - T) for the threshold T
+// (variance thr_var), on the same scale.
+struct GraySignal {
+    float d, var;
+};
+GraySignal gray_signal(const patterns::GrayBlock &g, const RowSet &rs, int x, int b, float thr,
+                       float thr_var, const GrayNoise &nz) {
+    if (g.inverse) {
+        const float i1 = rs.at(g.first_frame + 2 * b, x), i2 = rs.at(g.first_frame + 2 * b + 1, x);
+        return {i1 - i2, nz.var(i1) + nz.var(i2)};
+    }
+    const float i1 = rs.at(g.first_frame + b, x);
+    return {2.0f * (i1 - thr), 4.0f * (nz.var(i1) + thr_var)};
+}
 } // namespace
+
+int gray_to_index(int gray) {
+    int m = gray;
+    for (int s = 1; s < 32; s <<= 1)
+        m ^= m >> s;
+    return m;
+}
+
+bool code_is_ambiguous(int gray, int undecidable) {
+    if (!undecidable)
+        return false;
+    const int low = undecidable & -undecidable, high = undecidable ^ low;
+    if (high & (high - 1))
+        return true; // three or more undecidable bits
+    // Every reading the undecidable bits allow must be one run of neighbouring codes: a pixel on
+    // a stripe edge (one bit), or across two neighbouring edges or with the finest bit blurred
+    // below the noise (two bits). Otherwise some reading is far from the others: ambiguous.
+    const int m = gray_to_index(gray), a = gray_to_index(gray ^ low);
+    if (!high)
+        return std::abs(m - a) != 1;
+    const int b = gray_to_index(gray ^ high), c = gray_to_index(gray ^ undecidable);
+    const int lo = std::min(std::min(m, a), std::min(b, c));
+    const int hi = std::max(std::max(m, a), std::max(b, c));
+    return hi - lo != 3;
+}
 
 void gray_reference(const PatternSet &set, const patterns::GrayBlock &g,
                     const io::FrameStack &frames, const DecodeParams &p, cv::Mat &code,
@@ -362,50 +418,150 @@ void gray_reference(const PatternSet &set, const patterns::GrayBlock &g,
     if (!has_wb && !level)
         throw Error("gray: no white and black frames and no phase level to threshold against");
     const LevelCoeffs lc = level ? coeffs_for(*level) : LevelCoeffs{nullptr, false, {}};
+    const GrayNoise nz = gray_noise(p, full);
+    const float z2 = static_cast<float>(p.gray_significance * p.gray_significance);
+    const float inv_steps = level ? 1.0f / static_cast<float>(level->steps) : 0.0f;
     RowSet rs;
     for (int y = 0; y < sz.height; ++y) {
         rs.load(frames, y);
         for (int x = 0; x < sz.width; ++x) {
             std::uint8_t r = kValid;
-            float white = 0, black = 0, thr = 0, contrast = 0;
+            float thr = 0, thr_var = 0;
             if (has_wb) {
-                white = rs.at(set.white_frame, x);
-                black = rs.at(set.black_frame, x);
-                contrast = white - black;
+                const float white = rs.at(set.white_frame, x), black = rs.at(set.black_frame, x);
                 thr = 0.5f * (white + black);
+                thr_var = 0.25f * (nz.var(white) + nz.var(black));
                 if (white >= full)
                     r = kSaturated;
                 else if (white < static_cast<float>(p.shadow_level) * full)
                     r = kShadow;
-                else if (contrast < static_cast<float>(p.min_modulation) * full)
+                else if (white - black < static_cast<float>(p.min_modulation) * full)
                     r = kLowModulation;
             }
             if (level && (!g.inverse || !has_wb)) {
                 const LevelEval e = eval_level(lc, rs, x, full, false);
                 thr = e.bg;
-                if (!has_wb)
-                    contrast = 2.0f * e.mod;
+                thr_var = nz.var(e.bg) * inv_steps;
             }
-            int bits = 0, ambiguous = 0;
-            const float amb = static_cast<float>(p.gray_ambiguity) * contrast;
+            int bits = 0, undecidable = 0;
             for (int b = 0; b < g.bits; ++b) {
-                // Without an inverse the bit is read against the threshold: twice the distance
-                // is on the scale of pattern minus inverse.
-                const float d = g.inverse ? rs.at(g.first_frame + 2 * b, x) -
-                                                rs.at(g.first_frame + 2 * b + 1, x)
-                                          : 2.0f * (rs.at(g.first_frame + b, x) - thr);
-                bits = (bits << 1) | (d > 0 ? 1 : 0);
-                ambiguous += std::fabs(d) < amb;
+                const GraySignal sg = gray_signal(g, rs, x, b, thr, thr_var, nz);
+                bits = (bits << 1) | (sg.d > 0 ? 1 : 0);
+                undecidable = (undecidable << 1) | (sg.d * sg.d < z2 * sg.var ? 1 : 0);
             }
-            int m = bits; // Gray to binary
-            for (int s = 1; s < 32; s <<= 1)
-                m ^= m >> s;
-            if (r == kValid && ambiguous > 1)
+            const int m = gray_to_index(bits);
+            if (r == kValid && code_is_ambiguous(bits, undecidable))
                 r = kCodeAmbiguous;
             if (r == kValid && m * g.unit >= extent)
                 r = kOutsideProjector;
             code.at<int>(y, x) = r == kValid ? m : -1;
             reason.at<unsigned char>(y, x) = r;
+        }
+    }
+}
+
+namespace {
+// One stripe edge crossed between two neighbouring pixels of a line: camera position along the
+// line and the projector coordinate of the edge.
+struct StripeEdge {
+    float at;   // position along the line (pixel index + crossing fraction)
+    float proj; // projector coordinate of the edge: k unit - 0.5
+};
+// Largest code difference between neighbouring pixels whose edges are located (stripes narrower
+// than a camera pixel still have their crossings between the two pixels).
+constexpr int kMaxEdgesBetween = 4;
+} // namespace
+
+void gray_subpixel_edges(const PatternSet &set, const patterns::GrayBlock &g,
+                         const io::FrameStack &frames, const DecodeParams &p, const cv::Mat &code,
+                         cv::Mat &coord) {
+    const cv::Size sz = code.size();
+    const bool has_wb = set.white_frame >= 0 && set.black_frame >= 0;
+    if (!has_wb || sz.width < 2 || sz.height < 2)
+        return;
+    // The coded direction in the camera image: the one along which the code changes more often.
+    long along_x = 0, along_y = 0;
+    for (int y = 0; y + 1 < sz.height; ++y) {
+        const int *c0 = code.ptr<int>(y), *c1 = code.ptr<int>(y + 1);
+        for (int x = 0; x + 1 < sz.width; ++x) {
+            along_x += c0[x] >= 0 && c0[x + 1] >= 0 && c0[x] != c0[x + 1];
+            along_y += c0[x] >= 0 && c1[x] >= 0 && c0[x] != c1[x];
+        }
+    }
+    const bool rows = along_x >= along_y;
+    const int lines = rows ? sz.height : sz.width, len = rows ? sz.width : sz.height;
+    const float full = static_cast<float>(frames.full_scale());
+    const GrayNoise nz = gray_noise(p, full);
+    const float z2 = static_cast<float>(p.gray_significance * p.gray_significance);
+    const float unit = static_cast<float>(g.unit);
+    const bool is16 = frames.bits == 16;
+    auto at = [&](int f, cv::Point q) {
+        const cv::Mat &m = frames.frames[static_cast<size_t>(f)];
+        return is16 ? static_cast<float>(m.at<unsigned short>(q))
+                    : static_cast<float>(m.at<unsigned char>(q));
+    };
+    // Signal d of Gray bit b (most significant first) at pixel q, and its noise variance.
+    auto signal = [&](int b, cv::Point q, float &d, float &var) {
+        if (g.inverse) {
+            const float i1 = at(g.first_frame + 2 * b, q), i2 = at(g.first_frame + 2 * b + 1, q);
+            d = i1 - i2;
+            var = nz.var(i1) + nz.var(i2);
+        } else {
+            const float w = at(set.white_frame, q), k = at(set.black_frame, q);
+            const float i1 = at(g.first_frame + b, q);
+            d = 2.0f * (i1 - 0.5f * (w + k));
+            var = 4.0f * (nz.var(i1) + 0.25f * (nz.var(w) + nz.var(k)));
+        }
+    };
+    std::vector<StripeEdge> edges;
+    for (int l = 0; l < lines; ++l) {
+        auto pt = [&](int j) { return rows ? cv::Point(j, l) : cv::Point(l, j); };
+        auto code_at = [&](int j) { return code.at<int>(pt(j)); };
+        auto coord_at = [&](int j) -> float & { return coord.at<float>(pt(j)); };
+        // 1. The edges of the line: between neighbouring pixels a few codes apart, each code
+        //    edge k between them (k unit - 0.5 in projector pixels) where the bit that flips
+        //    there changes sign significantly; the crossing d = 0 interpolated linearly.
+        edges.clear();
+        for (int j = 0; j + 1 < len; ++j) {
+            const int m1 = code_at(j), m2 = code_at(j + 1);
+            if (m1 < 0 || m2 < 0 || m1 == m2 || std::abs(m1 - m2) > kMaxEdgesBetween)
+                continue;
+            for (int k = std::min(m1, m2) + 1; k <= std::max(m1, m2); ++k) {
+                const int flip = (k ^ (k >> 1)) ^ ((k - 1) ^ ((k - 1) >> 1));
+                int pos = 0;
+                while ((1 << pos) != flip)
+                    ++pos;
+                const int b = g.bits - 1 - pos;
+                float d1, v1, d2, v2;
+                signal(b, pt(j), d1, v1);
+                signal(b, pt(j + 1), d2, v2);
+                const float dd = d1 - d2;
+                if ((d1 > 0) == (d2 > 0) || dd * dd < z2 * (v1 + v2))
+                    continue;
+                edges.push_back(
+                    {static_cast<float>(j) + d1 / dd, static_cast<float>(k) * unit - 0.5f});
+            }
+        }
+        std::sort(edges.begin(), edges.end(),
+                  [](const StripeEdge &a, const StripeEdge &b) { return a.at < b.at; });
+        // 2. Between two consecutive edges of one stripe, with every pixel between them showing
+        //    that stripe's code, the projector coordinate runs linearly from edge to edge.
+        for (size_t e = 1; e < edges.size(); ++e) {
+            const StripeEdge &a = edges[e - 1], &c = edges[e];
+            if (std::fabs(std::fabs(c.proj - a.proj) - unit) > 0.25f * unit || !(c.at > a.at))
+                continue;
+            const int stripe =
+                static_cast<int>(std::lround((std::fmin(a.proj, c.proj) + 0.5f) / unit));
+            const int j0 = static_cast<int>(std::floor(a.at)) + 1;
+            const int j1 = std::min(static_cast<int>(std::ceil(c.at)) - 1, len - 1);
+            bool same = true;
+            for (int j = j0; j <= j1 && same; ++j)
+                same = code_at(j) == stripe;
+            if (!same)
+                continue;
+            const float slope = (c.proj - a.proj) / (c.at - a.at);
+            for (int j = j0; j <= j1; ++j)
+                coord_at(j) = a.proj + (static_cast<float>(j) - a.at) * slope;
         }
     }
 }

@@ -92,6 +92,8 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
                         coord.at<float>(y, x) =
                             m < 0 ? nan : static_cast<float>(m * g->unit + (g->unit - 1) / 2.0);
                     }
+                if (p.gray_subpixel)
+                    gray_subpixel_edges(set, *g, frames, p, code, coord);
                 cv::Mat w, b;
                 frames.frames[static_cast<size_t>(set.white_frame)].convertTo(w, CV_32F);
                 frames.frames[static_cast<size_t>(set.black_frame)].convertTo(b, CV_32F);

@@ -21,7 +21,7 @@ enum Reason : std::uint8_t {
     kLowModulation = 2,      // fringe contrast below the threshold
     kSaturated = 3,          // a sample at full scale
     kUnwrapInconsistent = 4, // the levels / codes disagree about the fringe order
-    kCodeAmbiguous = 5,      // more than one Gray bit undecidable
+    kCodeAmbiguous = 5,      // undecidable Gray bits allow far-apart codes
     kOutsideProjector = 6,   // decoded coordinate outside the projector image
     kNoAnchor = 7,           // FTP: region without an absolute phase reference
     kTriangulation = 8,      // no point in front of both devices
@@ -41,7 +41,14 @@ struct DecodeParams {
                                         // value over the image (the optics' contrast transfer
                                         // between the two periods): two surfaces mixed
     double ratio_floor = 0.3;           // the typical ratio is never taken below this
-    double gray_ambiguity = 0.15;       // |I - I_inv| below this x (white - black): undecidable bit
+    // Gray bits: a bit is undecidable when |I - I_inv| (or 2 |I - T| without inverse patterns)
+    // is below gray_significance standard deviations of its noise, the noise of a sample I (DN)
+    // being read^2 + I x full / full_well (read noise as a fraction of full scale; shot noise
+    // of full_well electrons at full scale; 0: none). See code_is_ambiguous().
+    double gray_read_noise = 1.0 / 255; // 1 DN at 8 bits
+    double gray_full_well = 20000;      // electrons at full scale
+    double gray_significance = 3.0;     // standard deviations
+    bool gray_subpixel = true;          // gray: sub-pixel stripe edges (gray_subpixel_edges)
     double ftp_band = 0.5;              // FTP band-pass radius, fraction of the carrier frequency
     double ftp_max_step = 1.2;          // FTP unwrapping: largest wrapped phase step between
                                         // neighbours that joins them (radians)
@@ -90,10 +97,30 @@ std::vector<float> typical_level_ratios(const patterns::PatternSet &set, pattern
 void wrapped_phase_reference(const patterns::PhaseLevel &level, const io::FrameStack &frames,
                              cv::Mat &phase, cv::Mat &modulation, cv::Mat &background,
                              cv::Mat &saturated);
+// Gray word (most significant bit first) to code index.
+int gray_to_index(int gray);
+// Whether the undecidable bits (a mask over the Gray word) leave the code ambiguous: three or
+// more undecidable bits, or readings that do not form one run of neighbouring codes (one bit:
+// its two readings neighbours, i.e. the pixel is on that bit's stripe edge; two bits: four
+// consecutive codes). An ambiguous pixel is rejected as kCodeAmbiguous.
+bool code_is_ambiguous(int gray, int undecidable);
 // Gray code of one block: code index (CV_32S, -1 invalid) and reason.
 void gray_reference(const patterns::PatternSet &set, const patterns::GrayBlock &block,
                     const io::FrameStack &frames, const DecodeParams &params, cv::Mat &code,
                     cv::Mat &reason);
+// Sub-pixel stripe edges of a Gray-only block (white and black frames required; else nothing
+// changes). `code` as gray_reference writes it; `coord` (CV_32F, NaN where invalid) holds each
+// valid pixel's stripe centre and is refined in place: along the coded direction of the camera
+// image (rows or columns, whichever the code changes along more often), where two neighbouring
+// pixels are one code apart, the flipping bit's signal (I - I_inv, or 2 (I - T)) changes sign;
+// the zero crossing, interpolated linearly between the two pixels, is the camera position of the
+// projector edge k unit - 0.5 (pixel centres at integers). Between two consecutive edges one
+// code apart, every pixel of that code gets the projector coordinate interpolated linearly
+// between the edges. A crossing whose step is not significant against the noise model
+// (gray_significance) is not used. Run on the CPU after either device's gray decode.
+void gray_subpixel_edges(const patterns::PatternSet &set, const patterns::GrayBlock &block,
+                         const io::FrameStack &frames, const DecodeParams &params,
+                         const cv::Mat &code, cv::Mat &coord);
 // Heterodyne unwrapping of the three levels of one axis.
 void heterodyne_reference(const patterns::PatternSet &set, patterns::Axis axis,
                           const io::FrameStack &frames, const DecodeParams &params, cv::Mat &coord,

@@ -221,10 +221,33 @@ __kernel void heterodyne_decode(__global const uchar *fr, int is16, int npix,
     reason[i] = r;
 }
 
-// Gray code (decode::gray_reference). prm: full, extent, shadow, minmod, ambiguity.
+inline int gray_to_index(int g) {
+    int m = g;
+    for (int s = 1; s < 32; s <<= 1)
+        m ^= m >> s;
+    return m;
+}
+
+// decode::code_is_ambiguous.
+inline int code_is_ambiguous(int g, int und) {
+    if (!und)
+        return 0;
+    const int low = und & -und, high = und ^ low;
+    if (high & (high - 1))
+        return 1;
+    const int m = gray_to_index(g), a = gray_to_index(g ^ low);
+    if (!high)
+        return abs(m - a) != 1;
+    const int b = gray_to_index(g ^ high), c = gray_to_index(g ^ und);
+    const int lo = min(min(m, a), min(b, c)), hi = max(max(m, a), max(b, c));
+    return hi - lo != 3;
+}
+
+// Gray code (decode::gray_reference). prm: full, extent, shadow, minmod, read noise^2 (DN^2),
+// shot (DN^2 per DN), significance^2.
 // ip: white frame, black frame (-1: none), first frame, bits, unit, inverse (0/1), use_level
-// (1: `level` gives the threshold A when there is no inverse, and the contrast 2 B when there
-// are no white and black frames). code: index or -1.
+// (1: `level` gives the threshold A without inverse patterns or white and black frames).
+// code: index or -1.
 __kernel void gray_decode(__global const uchar *fr, int is16, int npix, __global const int *ip,
                           __global const float *prm, int4 level, __global const float *coef,
                           __global int *code, __global uchar *reason) {
@@ -232,41 +255,45 @@ __kernel void gray_decode(__global const uchar *fr, int is16, int npix, __global
     if (gi >= npix)
         return;
     const size_t i = (size_t)gi, n = (size_t)npix;
-    const float full = prm[0];
+    const float full = prm[0], read2 = prm[4], shot = prm[5], z2 = prm[6];
     const int has_wb = ip[0] >= 0 && ip[1] >= 0, inverse = ip[5];
     uchar r = R_VALID;
-    float thr = 0.0f, contrast = 0.0f;
+    float thr = 0.0f, thr_var = 0.0f;
     if (has_wb) {
         const float white = sample(fr, is16, (size_t)ip[0] * n + i);
         const float black = sample(fr, is16, (size_t)ip[1] * n + i);
-        contrast = white - black;
         thr = 0.5f * (white + black);
+        thr_var = 0.25f * ((read2 + fmax(white, 0.0f) * shot) + (read2 + fmax(black, 0.0f) * shot));
         if (white >= full)
             r = R_SATURATED;
         else if (white < prm[2] * full)
             r = R_SHADOW;
-        else if (contrast < prm[3] * full)
+        else if (white - black < prm[3] * full)
             r = R_LOWMOD;
     }
     if (ip[6] && (!inverse || !has_wb)) {
         const level_eval e = eval_level(fr, is16, n, i, level, coef, full);
         thr = e.bg;
-        if (!has_wb)
-            contrast = 2.0f * e.mod;
+        thr_var = (read2 + fmax(e.bg, 0.0f) * shot) * (1.0f / (float)level.y);
     }
-    int bits = 0, ambiguous = 0;
-    const float amb = prm[4] * contrast;
+    int bits = 0, und = 0;
     for (int b = 0; b < ip[3]; ++b) {
-        const float d = inverse ? sample(fr, is16, (size_t)(ip[2] + 2 * b) * n + i) -
-                                      sample(fr, is16, (size_t)(ip[2] + 2 * b + 1) * n + i)
-                                : 2.0f * (sample(fr, is16, (size_t)(ip[2] + b) * n + i) - thr);
+        float d, var;
+        if (inverse) {
+            const float i1 = sample(fr, is16, (size_t)(ip[2] + 2 * b) * n + i);
+            const float i2 = sample(fr, is16, (size_t)(ip[2] + 2 * b + 1) * n + i);
+            d = i1 - i2;
+            var = (read2 + fmax(i1, 0.0f) * shot) + (read2 + fmax(i2, 0.0f) * shot);
+        } else {
+            const float i1 = sample(fr, is16, (size_t)(ip[2] + b) * n + i);
+            d = 2.0f * (i1 - thr);
+            var = 4.0f * ((read2 + fmax(i1, 0.0f) * shot) + thr_var);
+        }
         bits = (bits << 1) | (d > 0.0f ? 1 : 0);
-        ambiguous += fabs(d) < amb;
+        und = (und << 1) | (d * d < z2 * var ? 1 : 0);
     }
-    int m = bits;
-    for (int s = 1; s < 32; s <<= 1)
-        m ^= m >> s;
-    if (r == R_VALID && ambiguous > 1)
+    const int m = gray_to_index(bits);
+    if (r == R_VALID && code_is_ambiguous(bits, und))
         r = R_AMBIGUOUS;
     if (r == R_VALID && (float)(m * ip[4]) >= prm[1])
         r = R_OUTSIDE;

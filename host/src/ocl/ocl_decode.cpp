@@ -452,10 +452,17 @@ static void gray_on(Runtime &rt, const PatternSet &set, const patterns::GrayBloc
     const LevelTables t = level_tables(lv);
     const std::vector<cl_int> ip = {set.white_frame, set.black_frame,   g.first_frame,     g.bits,
                                     g.unit,          g.inverse ? 1 : 0, lv.empty() ? 0 : 1};
-    const std::vector<float> prm = {
-        static_cast<float>(full), static_cast<float>(extent_of(set, g.axis)),
-        static_cast<float>(p.shadow_level), static_cast<float>(p.min_modulation),
-        static_cast<float>(p.gray_ambiguity)};
+    // The noise model as decode::gray_reference computes it (in float, the same way).
+    const float fullf = static_cast<float>(full);
+    const float read = static_cast<float>(p.gray_read_noise) * fullf;
+    const float shot = p.gray_full_well > 0 ? fullf / static_cast<float>(p.gray_full_well) : 0.0f;
+    const std::vector<float> prm = {fullf,
+                                    static_cast<float>(extent_of(set, g.axis)),
+                                    static_cast<float>(p.shadow_level),
+                                    static_cast<float>(p.min_modulation),
+                                    read * read,
+                                    shot,
+                                    static_cast<float>(p.gray_significance * p.gray_significance)};
     Buffer bip, bprm, bcoef;
     make_input(rt, bip, ip.data(), ip.size() * sizeof(cl_int));
     make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
