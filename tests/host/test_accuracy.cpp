@@ -161,7 +161,8 @@ void psp_default_meets_the_spec(void **) {
 void gray_meets_its_bound(void **) {
     const Metrics m = run(patterns::make_gray(1280, 720, patterns::GrayOptions{}), 1.0, "gray");
     g_gray = m;
-    check(m, 0.1, 0.25, 0.90, 1.5, "gray");
+    // Sub-pixel stripe edges: diameter 25.397, RMS 0.027 mm (integer codes: 25.366, 0.117).
+    check(m, 0.015, 0.04, 0.95, 1.0, "gray");
 }
 
 void gray_psp_meets_its_bound(void **) {
@@ -176,7 +177,7 @@ void gray_psp_meets_its_bound(void **) {
 // its phase level, with no white or black frame at all.
 void gray_without_inverse_meets_the_bounds(void **) {
     const auto gray = testing::without_inverse(patterns::make_gray(1280, 720, {}));
-    check(run(gray.set, 1.0, "gray, no inverse"), 0.1, 0.25, 0.90, 1.5, "gray, no inverse");
+    check(run(gray.set, 1.0, "gray, no inverse"), 0.015, 0.04, 0.95, 1.0, "gray, no inverse");
     const auto gp = testing::without_inverse(patterns::make_gray_psp(1280, 720, {}, {}), false);
     check(run(gp.set, 1.0, "gray-psp, no inverse/white/black"), 0.02, 0.03, 0.95, 0.5,
           "gray-psp, no inverse, white or black");

@@ -387,12 +387,12 @@ int gray_to_index(int gray) {
     return m;
 }
 
-bool code_is_ambiguous(int gray, int undecidable) {
+bool code_is_ambiguous(int gray, int undecidable, int max_undecidable) {
     if (!undecidable)
         return false;
     const int low = undecidable & -undecidable, high = undecidable ^ low;
-    if (high & (high - 1))
-        return true; // three or more undecidable bits
+    if ((high & (high - 1)) || (high && max_undecidable < 2))
+        return true; // more undecidable bits than allowed
     // Every reading the undecidable bits allow must be one run of neighbouring codes: a pixel on
     // a stripe edge (one bit), or across two neighbouring edges or with the finest bit blurred
     // below the noise (two bits). Otherwise some reading is far from the others: ambiguous.
@@ -421,6 +421,9 @@ void gray_reference(const PatternSet &set, const patterns::GrayBlock &g,
     const GrayNoise nz = gray_noise(p, full);
     const float z2 = static_cast<float>(p.gray_significance * p.gray_significance);
     const float inv_steps = level ? 1.0f / static_cast<float>(level->steps) : 0.0f;
+    // gray-psp takes its precision from the phase and needs its code right to within one: two
+    // undecidable bits (readings up to three codes apart) reject there.
+    const int max_undecidable = set.method == patterns::Method::GrayPsp ? 1 : 2;
     RowSet rs;
     for (int y = 0; y < sz.height; ++y) {
         rs.load(frames, y);
@@ -450,7 +453,7 @@ void gray_reference(const PatternSet &set, const patterns::GrayBlock &g,
                 undecidable = (undecidable << 1) | (sg.d * sg.d < z2 * sg.var ? 1 : 0);
             }
             const int m = gray_to_index(bits);
-            if (r == kValid && code_is_ambiguous(bits, undecidable))
+            if (r == kValid && code_is_ambiguous(bits, undecidable, max_undecidable))
                 r = kCodeAmbiguous;
             if (r == kValid && m * g.unit >= extent)
                 r = kOutsideProjector;

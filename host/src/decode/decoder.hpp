@@ -99,11 +99,12 @@ void wrapped_phase_reference(const patterns::PhaseLevel &level, const io::FrameS
                              cv::Mat &saturated);
 // Gray word (most significant bit first) to code index.
 int gray_to_index(int gray);
-// Whether the undecidable bits (a mask over the Gray word) leave the code ambiguous: three or
-// more undecidable bits, or readings that do not form one run of neighbouring codes (one bit:
-// its two readings neighbours, i.e. the pixel is on that bit's stripe edge; two bits: four
-// consecutive codes). An ambiguous pixel is rejected as kCodeAmbiguous.
-bool code_is_ambiguous(int gray, int undecidable);
+// Whether the undecidable bits (a mask over the Gray word) leave the code ambiguous: more than
+// `max_undecidable` (at most 2) undecidable bits, or readings that do not form one run of
+// neighbouring codes (one bit: its two readings neighbours, i.e. the pixel is on that bit's
+// stripe edge; two bits: four consecutive codes). An ambiguous pixel is rejected as
+// kCodeAmbiguous. gray allows 2, gray-psp 1.
+bool code_is_ambiguous(int gray, int undecidable, int max_undecidable = 2);
 // Gray code of one block: code index (CV_32S, -1 invalid) and reason.
 void gray_reference(const patterns::PatternSet &set, const patterns::GrayBlock &block,
                     const io::FrameStack &frames, const DecodeParams &params, cv::Mat &code,

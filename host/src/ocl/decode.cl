@@ -229,11 +229,11 @@ inline int gray_to_index(int g) {
 }
 
 // decode::code_is_ambiguous.
-inline int code_is_ambiguous(int g, int und) {
+inline int code_is_ambiguous(int g, int und, int max_und) {
     if (!und)
         return 0;
     const int low = und & -und, high = und ^ low;
-    if (high & (high - 1))
+    if ((high & (high - 1)) || (high && max_und < 2))
         return 1;
     const int m = gray_to_index(g), a = gray_to_index(g ^ low);
     if (!high)
@@ -246,7 +246,8 @@ inline int code_is_ambiguous(int g, int und) {
 // Gray code (decode::gray_reference). prm: full, extent, shadow, minmod, read noise^2 (DN^2),
 // shot (DN^2 per DN), significance^2.
 // ip: white frame, black frame (-1: none), first frame, bits, unit, inverse (0/1), use_level
-// (1: `level` gives the threshold A without inverse patterns or white and black frames).
+// (1: `level` gives the threshold A without inverse patterns or white and black frames),
+// undecidable bits allowed (code_is_ambiguous).
 // code: index or -1.
 __kernel void gray_decode(__global const uchar *fr, int is16, int npix, __global const int *ip,
                           __global const float *prm, int4 level, __global const float *coef,
@@ -293,7 +294,7 @@ __kernel void gray_decode(__global const uchar *fr, int is16, int npix, __global
         und = (und << 1) | (d * d < z2 * var ? 1 : 0);
     }
     const int m = gray_to_index(bits);
-    if (r == R_VALID && code_is_ambiguous(bits, und))
+    if (r == R_VALID && code_is_ambiguous(bits, und, ip[7]))
         r = R_AMBIGUOUS;
     if (r == R_VALID && (float)(m * ip[4]) >= prm[1])
         r = R_OUTSIDE;

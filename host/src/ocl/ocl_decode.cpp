@@ -450,8 +450,14 @@ static void gray_on(Runtime &rt, const PatternSet &set, const patterns::GrayBloc
     if (lv.empty() && (set.white_frame < 0 || set.black_frame < 0))
         throw Error("gray: no white and black frames and no phase level to threshold against");
     const LevelTables t = level_tables(lv);
-    const std::vector<cl_int> ip = {set.white_frame, set.black_frame,   g.first_frame,     g.bits,
-                                    g.unit,          g.inverse ? 1 : 0, lv.empty() ? 0 : 1};
+    const std::vector<cl_int> ip = {set.white_frame,
+                                    set.black_frame,
+                                    g.first_frame,
+                                    g.bits,
+                                    g.unit,
+                                    g.inverse ? 1 : 0,
+                                    lv.empty() ? 0 : 1,
+                                    set.method == patterns::Method::GrayPsp ? 1 : 2};
     // The noise model as decode::gray_reference computes it (in float, the same way).
     const float fullf = static_cast<float>(full);
     const float read = static_cast<float>(p.gray_read_noise) * fullf;
