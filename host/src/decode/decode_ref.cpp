@@ -337,9 +337,9 @@ void heterodyne_reference(const PatternSet &set, Axis axis, const io::FrameStack
     }
 }
 
+namespace {
 // The phase level that gives a gray-psp block its signal checks and, without inverse patterns,
 // its bit threshold (the level's mean A); null for the gray method.
-namespace {
 const PhaseLevel *threshold_level(const PatternSet &set, const patterns::GrayBlock &g) {
     if (set.method != patterns::Method::GrayPsp)
         return nullptr;
