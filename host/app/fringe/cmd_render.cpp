@@ -4,6 +4,9 @@
 
 #include "core/error.hpp"
 #include "geometry/calibration.hpp"
+#include "io/bounded_read.hpp"
+#include "io/frames.hpp"
+#include "patterns/pattern_set.hpp"
 #include "render/renderer.hpp"
 #include "render/scene.hpp"
 
@@ -68,12 +71,9 @@ long long parse_int(const char *opt, const char *s) {
 
 std::vector<std::string> read_manifest(const std::string &dir, cv::Size &projector) {
     const std::string path = dir + "/manifest.json";
-    std::ifstream in(path);
-    if (!in)
-        throw Error(path + ": cannot open pattern manifest");
     nlohmann::json j;
     try {
-        in >> j;
+        j = nlohmann::json::parse(fringe::patterns::read_manifest_text(path));
     } catch (const nlohmann::json::exception &e) {
         throw Error(path + ": invalid JSON (" + std::string(e.what()) + ")");
     }
@@ -94,6 +94,9 @@ std::vector<std::string> read_manifest(const std::string &dir, cv::Size &project
         const auto &e = j["patterns"][i];
         if (!e.is_string() || e.get<std::string>().empty())
             throw Error(path + ": patterns[" + std::to_string(i) + "] must be a file name");
+        // The one rule of every manifest reader: plain names inside the manifest's folder.
+        fringe::io::check_plain_name(e.get<std::string>(),
+                                     path + ": pattern file name");
         files.push_back(e.get<std::string>());
     }
     if (files.empty())
@@ -205,16 +208,10 @@ int run_render(int argc, char **argv) {
     std::vector<cv::Mat> patterns;
     for (const std::string &f : files) {
         const std::string path = patterns_dir + "/" + f;
-        if (!fs::is_regular_file(path))
+        if (!fs::exists(path))
             throw Error(path + ": pattern file not found");
-        cv::Mat p = cv::imread(path, cv::IMREAD_UNCHANGED);
-        if (p.empty())
-            throw Error(path + ": cannot read pattern image");
-        if (p.channels() != 1)
-            throw Error(path + ": pattern must be grayscale (has " + std::to_string(p.channels()) +
-                        " channels)");
-        if (p.depth() != CV_8U && p.depth() != CV_16U)
-            throw Error(path + ": pattern must be 8- or 16-bit");
+        // Bounded, regular files only; one channel, 8 or 16 bits (io/frames.hpp).
+        cv::Mat p = fringe::io::read_gray_png(path);
         if (p.cols != proj.width || p.rows != proj.height)
             throw Error(path + ": pattern is " + std::to_string(p.cols) + "x" +
                         std::to_string(p.rows) + ", the manifest says " +

@@ -2,6 +2,7 @@
 #include "calib/capture_set.hpp"
 
 #include "core/error.hpp"
+#include "io/bounded_read.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -19,12 +20,7 @@ namespace fs = std::filesystem;
 namespace {
 
 std::string read_text(const std::string &path, const std::string &what) {
-    std::ifstream in(path);
-    if (!in)
-        throw Error(path + ": cannot open the " + what);
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
+    return io::read_bounded_text(path, what); // bounded, regular files only
 }
 
 void write_text(const std::string &path, const std::string &text) {

@@ -74,7 +74,11 @@ std::string run_decode_job(const DecodeJob &job) {
     times.add("load_calibration", sw.elapsed_ms());
     sw.reset();
     const int count = patterns::expected_frames(set, job.patterns_dir + "/manifest.json");
-    const io::FrameStack frames = io::load_frames(job.frames_dir, count);
+    io::FrameCheck check;
+    check.camera = cv::Size(calib.camera.width, calib.camera.height);
+    check.calib = job.calib_path;
+    const io::FrameStack frames =
+        io::load_frames(job.frames_dir, count, {set.frame_files, set.ignored_files}, check);
     times.add("load_frames", sw.elapsed_ms());
     Reconstruction r = reconstruct(set, frames, calib, job.device, job.params);
     for (const auto &s : r.times.stages)

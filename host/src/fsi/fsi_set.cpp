@@ -2,6 +2,8 @@
 #include "fsi/fsi_set.hpp"
 
 #include "core/error.hpp"
+#include "io/bounded_read.hpp"
+#include "patterns/pattern_set.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -314,6 +316,7 @@ FsiSet parse_manifest(const std::string &text, const std::string &where) {
         for (size_t i = 0; i < static_cast<size_t>(s.fsi_frames); ++i) {
             if (!pl[i].is_string())
                 throw Error(where + ": \"patterns\" must be file names");
+            io::check_plain_name(pl[i].get<std::string>(), where + ": pattern file name");
             s.files[i] = pl[i].get<std::string>();
         }
         return s;
@@ -341,12 +344,7 @@ FsiSet parse_manifest(const std::string &text, const std::string &where) {
 
 namespace {
 std::string read_text(const std::string &path) {
-    std::ifstream in(path, std::ios::binary);
-    if (!in)
-        throw Error(path + ": cannot open the manifest");
-    std::ostringstream ss;
-    ss << in.rdbuf();
-    return ss.str();
+    return patterns::read_manifest_text(path); // bounded, regular files only
 }
 } // namespace
 

@@ -2,6 +2,7 @@
 #include "geometry/calibration.hpp"
 
 #include "core/error.hpp"
+#include "io/bounded_read.hpp"
 
 #include <opencv2/core/persistence.hpp>
 
@@ -155,11 +156,12 @@ void validate_calibration(const Calibration &c, const std::string &where) {
 }
 
 Calibration load_calibration(const std::string &path) {
-    if (!std::ifstream(path).good())
-        throw Error(path + ": cannot open calibration file");
+    // Bounded, regular files only (a FIFO or /dev/zero is refused before anything is read).
+    const std::string text = io::read_bounded_text(path, "calibration file");
     cv::FileStorage fs;
     try {
-        if (!fs.open(path, cv::FileStorage::READ | cv::FileStorage::FORMAT_AUTO))
+        if (!fs.open(text, cv::FileStorage::READ | cv::FileStorage::MEMORY |
+                               cv::FileStorage::FORMAT_AUTO))
             throw Error(path + ": cannot open calibration file");
     } catch (const cv::Exception &e) {
         throw Error(path + ": not a readable OpenCV FileStorage file (" + e.msg + ")");

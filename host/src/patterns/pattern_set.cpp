@@ -2,6 +2,7 @@
 #include "patterns/pattern_set.hpp"
 
 #include "core/error.hpp"
+#include "io/bounded_read.hpp"
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -446,6 +447,15 @@ std::string manifest_json(const PatternSet &s) {
         c["response"] = s.compensation.response;
     j["compensation"] = c;
     j["patterns"] = s.files;
+    if (!s.frame_files.empty()) {
+        const auto roles = frame_roles(s);
+        json fr = json::array();
+        for (size_t i = 0; i < s.frame_files.size() && i < roles.size(); ++i)
+            fr.push_back({{"file", s.frame_files[i]}, {"role", roles[i]}});
+        for (const auto &f : s.ignored_files)
+            fr.push_back({{"file", f}, {"role", "ignore"}});
+        j["frames"] = fr;
+    }
     return j.dump(2) + "\n";
 }
 
@@ -487,6 +497,76 @@ Axis get_axis(const json &j, const std::string &where) {
     if (a == "y")
         return Axis::Y;
     throw Error(where + ": field \"axis\" must be \"x\" or \"y\", got \"" + a + "\"");
+}
+// "frames": either N file names (entry i: the capture of pattern i) or a list of
+// {"file": NAME, "role": ROLE} with each role of the set exactly once, plus any number of
+// {"file": NAME, "role": "ignore"}.
+void parse_frames(const json &fr, PatternSet &s, int nframes, const std::string &where) {
+    const std::string w = where + ": frames";
+    if (!fr.is_array() || fr.empty())
+        throw Error(w + ": must be a non-empty array of file names or {\"file\", \"role\"} "
+                        "objects");
+    const auto roles = frame_roles(s);
+    std::vector<std::string> files(static_cast<size_t>(nframes));
+    std::vector<int> given(static_cast<size_t>(nframes), -1); // entry that names frame i
+    std::vector<std::pair<std::string, size_t>> seen;          // file name, entry
+    const bool positional = fr[0].is_string();
+    for (size_t i = 0; i < fr.size(); ++i) {
+        const std::string wi = w + "[" + std::to_string(i) + "]";
+        std::string file, role;
+        if (positional) {
+            if (!fr[i].is_string())
+                throw Error(wi + ": mixes file names and {\"file\", \"role\"} objects");
+            file = fr[i].get<std::string>();
+        } else {
+            if (!fr[i].is_object())
+                throw Error(wi + ": mixes file names and {\"file\", \"role\"} objects");
+            file = get_str(fr[i], "file", wi);
+            role = get_str(fr[i], "role", wi);
+            for (auto it = fr[i].begin(); it != fr[i].end(); ++it)
+                if (it.key() != "file" && it.key() != "role")
+                    throw Error(wi + ": unknown field \"" + it.key() + "\" (known: file, role)");
+        }
+        io::check_plain_name(file, wi + ": file");
+        for (const auto &f : seen)
+            if (f.first == file)
+                throw Error(wi + ": file \"" + file + "\" is named twice (also frames[" +
+                            std::to_string(f.second) + "])");
+        seen.emplace_back(file, i);
+        if (positional) {
+            if (fr.size() != static_cast<size_t>(nframes))
+                throw Error(w + ": lists " + std::to_string(fr.size()) +
+                            " files but the set has " + std::to_string(nframes) +
+                            " patterns (or use {\"file\", \"role\"} objects)");
+            files[i] = file;
+            given[i] = static_cast<int>(i);
+            continue;
+        }
+        if (role == "ignore") {
+            s.ignored_files.push_back(file);
+            continue;
+        }
+        const auto r = std::find(roles.begin(), roles.end(), role);
+        if (r == roles.end())
+        {
+            std::string all;
+            for (const auto &x : roles)
+                all += (all.empty() ? "" : ", ") + x;
+            throw Error(wi + ": unknown role \"" + role + "\" (this set's roles: " + all +
+                        "; or \"ignore\")");
+        }
+        const size_t k = static_cast<size_t>(r - roles.begin());
+        if (given[k] >= 0)
+            throw Error(wi + ": role \"" + role + "\" is given twice (also frames[" +
+                        std::to_string(given[k]) + "])");
+        given[k] = static_cast<int>(i);
+        files[k] = file;
+    }
+    for (size_t k = 0; k < given.size(); ++k)
+        if (given[k] < 0)
+            throw Error(w + ": no frame for role \"" + roles[k] + "\" (pattern " +
+                        std::to_string(k) + ", " + s.files[k] + ")");
+    s.frame_files = files;
 }
 } // namespace
 
@@ -611,8 +691,8 @@ PatternSet parse_manifest(const std::string &text, const std::string &where) {
         if (!p.is_string())
             throw Error(where + ": field \"patterns\" must hold file names");
         const std::string name = p.get<std::string>();
-        if (name.empty() || name.find('/') != std::string::npos || name.size() < 5 ||
-            name.substr(name.size() - 4) != ".png")
+        io::check_plain_name(name, where + ": pattern file name");
+        if (name.size() < 5 || name.substr(name.size() - 4) != ".png")
             throw Error(where + ": pattern file name \"" + name + "\" is not a plain .png name");
         s.files.push_back(name);
     }
@@ -677,7 +757,9 @@ PatternSet parse_manifest(const std::string &text, const std::string &where) {
     if ((s.method == Method::Gray || s.method == Method::GrayPsp) &&
         (s.white_frame < 0 || s.black_frame < 0))
         throw Error(where + ": " + method + " needs \"white_frame\" and \"black_frame\"");
-    expected_frames(s, where);
+    const int nframes = expected_frames(s, where);
+    if (j.contains("frames"))
+        parse_frames(j["frames"], s, nframes, where);
     return s;
 }
 
@@ -710,14 +792,39 @@ int expected_frames(const PatternSet &s, const std::string &where) {
     return static_cast<int>(use.size());
 }
 
+std::vector<std::string> frame_roles(const PatternSet &s) {
+    std::vector<std::string> roles;
+    auto put = [&](int frame, const std::string &role) {
+        if (frame < 0)
+            return;
+        if (roles.size() <= static_cast<size_t>(frame))
+            roles.resize(static_cast<size_t>(frame) + 1);
+        roles[static_cast<size_t>(frame)] = role;
+    };
+    for (size_t i = 0; i < s.levels.size(); ++i)
+        for (int k = 0; k < s.levels[i].steps; ++k)
+            put(s.levels[i].first_frame + k,
+                "level " + std::to_string(i) + " step " + std::to_string(k));
+    for (size_t i = 0; i < s.gray.size(); ++i)
+        for (int b = 0; b < s.gray[i].bits; ++b) {
+            const std::string r = "gray " + std::to_string(i) + " bit " + std::to_string(b);
+            put(s.gray[i].first_frame + 2 * b, r);
+            put(s.gray[i].first_frame + 2 * b + 1, r + " inverse");
+        }
+    put(s.white_frame, "white");
+    put(s.black_frame, "black");
+    put(s.carrier_frame, "carrier");
+    put(s.reference_frame, "reference");
+    return roles;
+}
+
+std::string read_manifest_text(const std::string &path) {
+    return io::read_bounded_text(path, "manifest");
+}
+
 PatternSet load_manifest(const std::string &dir) {
     const std::string path = (std::filesystem::path(dir) / "manifest.json").string();
-    std::ifstream in(path);
-    if (!in)
-        throw Error(path + ": cannot open the manifest");
-    std::stringstream ss;
-    ss << in.rdbuf();
-    return parse_manifest(ss.str(), path);
+    return parse_manifest(read_manifest_text(path), path);
 }
 
 void write_pattern_set(const PatternSet &set, const std::string &dir) {

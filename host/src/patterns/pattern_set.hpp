@@ -63,6 +63,11 @@ struct PatternSet {
     double marker_width = 0;  // projector pixels
     Compensation compensation;
     std::vector<std::string> files; // pattern files in projection order
+    // The manifest's optional "frames": frame_files[i] is the file (in the frames folder) that
+    // holds the capture of pattern i; ignored_files are files of that folder that are no frame.
+    // Empty: the default names frame_0000.png, ... (DESIGN.md).
+    std::vector<std::string> frame_files;
+    std::vector<std::string> ignored_files;
 };
 
 // ---- generation ------------------------------------------------------------------------------
@@ -124,6 +129,15 @@ PatternSet parse_manifest(const std::string &text, const std::string &where);
 PatternSet load_manifest(const std::string &dir); // DIR/manifest.json
 // Writes DIR/manifest.json and the PNGs; creates DIR. Throws fringe::Error on failure.
 void write_pattern_set(const PatternSet &set, const std::string &dir);
+
+// The role of every frame of the set, by frame index: "level L step K", "gray G bit B",
+// "gray G bit B inverse", "white", "black", "carrier", "reference" (L, G: index into "levels"
+// and "gray"). These are the roles a manifest's "frames" entries name.
+std::vector<std::string> frame_roles(const PatternSet &set);
+
+// Reads a manifest file: a regular file of at most 16 MiB (io/bounded_read.hpp). Every reader
+// of a manifest (decode, render, calibrate, fsi) goes through here.
+std::string read_manifest_text(const std::string &path);
 
 // Number of frames the set expects; throws fringe::Error (prefixed by where) when the frame
 // roles overlap, leave gaps or do not match `files`.
