@@ -155,7 +155,7 @@ void manifest_errors_name_the_field(void **) {
         {edit([](auto &j) { j["levels"][0]["shifts"][1] = 0.3; }), "shift 1 does not match"},
         {edit([](auto &j) { j["levels"][0]["period"] = 300; }), "coarsest period"},
         {edit([](auto &j) { j["patterns"].push_back("extra.png"); }), "lists 13 files"},
-        {edit([](auto &j) { j["patterns"][0] = "../x.png"; }), "not a plain .png name"},
+        {edit([](auto &j) { j["patterns"][0] = "../x.png"; }), "is not a plain file name"},
         {edit([](auto &j) { j["levels"][1]["first_frame"] = 0; }), "has two roles"},
         {edit([](auto &j) { j["axes"] = "z"; }), "axes"},
         {edit([](auto &j) { j["compensation"]["type"] = "magic"; }), "compensation"},

@@ -451,7 +451,7 @@ void test_cli(void **) {
                                        "\"patterns\": [\"junk.png\"]}");
     write_text(bad + "/junk.png", "not a png");
     assert_true(run_tool(common, err) != 0 &&
-                err.find("junk.png: cannot read pattern image") != std::string::npos);
+                err.find("junk.png: not a PNG file") != std::string::npos);
     cv::imwrite(bad + "/small.png", cv::Mat(10, 10, CV_8U, cv::Scalar(1)));
     write_text(bad + "/manifest.json", "{\"projector\": {\"width\": 320, \"height\": 180}, "
                                        "\"patterns\": [\"small.png\"]}");

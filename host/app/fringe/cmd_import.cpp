@@ -119,8 +119,7 @@ void check_frames_exist(const std::string &dir, const std::vector<std::string> &
         const fs::path p = fs::path(dir) / f;
         if (!fs::exists(p, ec))
             throw Error(p.string() + ": missing frame (the imported set needs " +
-                        std::to_string(files.size()) + " files, " + files.front() + " to " +
-                        files.back() + ")");
+                        std::to_string(files.size()) + " files in " + dir + ")");
         if (!fs::is_regular_file(p, ec))
             throw Error(p.string() + ": not a regular file");
     }
@@ -128,11 +127,16 @@ void check_frames_exist(const std::string &dir, const std::vector<std::string> &
 
 // Writes the set (and the calibration) into a fresh folder beside OUT and renames it to OUT,
 // so a failure leaves nothing behind.
-void write_out(const pat::PatternSet &set, const fringe::geometry::Calibration *calib,
-               const std::string &out) {
+void check_out_free(const std::string &out) {
     std::error_code ec;
     if (fs::exists(out, ec) && !(fs::is_directory(out, ec) && fs::is_empty(out, ec)))
         throw Error(out + ": exists and is not an empty folder (import writes a new one)");
+}
+
+void write_out(const pat::PatternSet &set, const fringe::geometry::Calibration *calib,
+               const std::string &out) {
+    std::error_code ec;
+    check_out_free(out);
     const fs::path outp = fs::path(out).lexically_normal();
     const fs::path tmp = outp.parent_path() / (".import-" + outp.filename().string() + "-" +
                                                std::to_string(::getpid()));
@@ -186,6 +190,7 @@ int import_slmaster(int argc, char **argv) {
         argc, argv,
         {"--frames", "--calib", "--out", "--config", "--projector", "--steps", "--cycles"});
     require(a, {"--frames", "--calib", "--out"});
+    check_out_free(a.at("--out"));
     int steps = 0, cycles = 0, width = 0, height = 0;
     bool vertical = !a.horizontal;
     if (a.has("--config")) {
@@ -280,6 +285,7 @@ int import_opencv_graycode(int argc, char **argv) {
     if (a.horizontal)
         throw Error("--horizontal: not an option of opencv-graycode (it codes both axes)");
     require(a, {"--frames", "--projector", "--out"});
+    check_out_free(a.at("--out"));
     int width = 0, height = 0;
     parse_size(a.at("--projector"), width, height);
     const std::string prefix = a.has("--prefix") ? a.at("--prefix") : "pattern_cam1_im";

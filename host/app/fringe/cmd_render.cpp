@@ -73,7 +73,7 @@ std::vector<std::string> read_manifest(const std::string &dir, cv::Size &project
     const std::string path = dir + "/manifest.json";
     nlohmann::json j;
     try {
-        j = nlohmann::json::parse(fringe::patterns::read_manifest_text(path));
+        j = nlohmann::json::parse(fringe::patterns::read_manifest_text(path, "pattern manifest"));
     } catch (const nlohmann::json::exception &e) {
         throw Error(path + ": invalid JSON (" + std::string(e.what()) + ")");
     }

@@ -36,12 +36,12 @@ size_t open_regular(Fd &f, const std::string &path, const std::string &what) {
     if (f.fd < 0) {
         const int e = errno;
         if (e == ENOENT || e == ENOTDIR)
-            throw Error(path + ": cannot open the " + what + " (no such file)");
-        throw Error(path + ": cannot open the " + what + " (" + std::strerror(e) + ")");
+            throw Error(path + ": cannot open " + what + " (no such file)");
+        throw Error(path + ": cannot open " + what + " (" + std::strerror(e) + ")");
     }
     struct stat st {};
     if (::fstat(f.fd, &st) != 0)
-        throw Error(path + ": cannot open the " + what + " (" + std::strerror(errno) + ")");
+        throw Error(path + ": cannot open " + what + " (" + std::strerror(errno) + ")");
     if (S_ISDIR(st.st_mode))
         throw Error(path + ": the " + what + " is a directory, not a file");
     if (!S_ISREG(st.st_mode))

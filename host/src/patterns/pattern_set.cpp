@@ -838,8 +838,8 @@ std::vector<std::string> frame_roles(const PatternSet &s) {
     return roles;
 }
 
-std::string read_manifest_text(const std::string &path) {
-    return io::read_bounded_text(path, "manifest");
+std::string read_manifest_text(const std::string &path, const std::string &what) {
+    return io::read_bounded_text(path, what);
 }
 
 PatternSet load_manifest(const std::string &dir) {

@@ -140,7 +140,7 @@ std::vector<std::string> frame_roles(const PatternSet &set);
 
 // Reads a manifest file: a regular file of at most 16 MiB (io/bounded_read.hpp). Every reader
 // of a manifest (decode, render, calibrate, fsi) goes through here.
-std::string read_manifest_text(const std::string &path);
+std::string read_manifest_text(const std::string &path, const std::string &what = "manifest");
 
 // Number of frames the set expects; throws fringe::Error (prefixed by where) when the frame
 // roles overlap, leave gaps or do not match `files`.
