@@ -154,10 +154,10 @@ void bad_input_gives_one_clear_line(void **) {
     {
         const std::string s = copy_set("psp", "size");
         cv::imwrite(s + "/frame_0003.png", cv::Mat(50, 60, CV_8U, cv::Scalar(9)));
-                // Checked against the calibration from the header, before decoding: file and both sizes.
+        // Checked against the calibration from the header, before decoding: file and both sizes.
         expect_one_line_error(dec(s),
-                              "frame_0003.png: frame is 60x50 but the calibrated camera (" +
-                                  calib + ") is 128x96",
+                              "frame_0003.png: frame is 60x50 but the calibrated camera (" + calib +
+                                  ") is 128x96",
                               "wrong size");
     }
     {

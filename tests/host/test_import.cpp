@@ -18,6 +18,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <sstream>
 #include <string>
 
@@ -56,8 +57,7 @@ struct Run {
 // Every command runs under a time limit: a read that blocks (a FIFO) fails the test, not hangs it.
 Run run(const std::string &args) {
     const std::string o = g_tmp + "/stdout.txt", e = g_tmp + "/stderr.txt";
-    const int st =
-        std::system(("timeout 60 " + g_bin + " " + args + " >" + o + " 2>" + e).c_str());
+    const int st = std::system(("timeout 60 " + g_bin + " " + args + " >" + o + " 2>" + e).c_str());
     return {WIFEXITED(st) ? WEXITSTATUS(st) : 128, slurp(o), slurp(e)};
 }
 
@@ -70,8 +70,8 @@ void expect_one_line_error(const Run &r, const std::string &needle, const char *
                  r.err.c_str());
 }
 
-std::string decode_args(const std::string &pat, const std::string &frames,
-                        const std::string &out, const std::string &calib = kCalib) {
+std::string decode_args(const std::string &pat, const std::string &frames, const std::string &out,
+                        const std::string &calib = kCalib) {
     return "decode --patterns " + pat + " --frames " + frames + " --calib " + calib + " --out " +
            out;
 }
@@ -93,8 +93,9 @@ Foreign foreign_psp(const std::string &name) {
         const std::string file = "shot_" + std::to_string(11 - i) + ".bmp";
         const cv::Mat m = fringe::io::read_gray_png(kFix + "psp/" + fringe::io::frame_name(i));
         cv::imwrite(f.frames + "/" + file, m);
-        fr.push_back({{"file", file},
-                      {"role", "level " + std::to_string(i / 4) + " step " + std::to_string(i % 4)}});
+        fr.push_back(
+            {{"file", file},
+             {"role", "level " + std::to_string(i / 4) + " step " + std::to_string(i % 4)}});
     }
     j["frames"] = fr;
     spit(f.pat + "/manifest.json", j.dump(1));
@@ -152,37 +153,30 @@ void frames_field_errors(void **) {
         std::string needle;
     };
     const std::vector<Case> cases = {
-        {"unknown role",
-         [](json &j) { j["frames"][3]["role"] = "level 7 step 0"; },
+        {"unknown role", [](json &j) { j["frames"][3]["role"] = "level 7 step 0"; },
          "manifest.json: frames[3]: unknown role \"level 7 step 0\" (this set's roles: level 0 "
          "step 0, "},
-        {"duplicate role",
-         [](json &j) { j["frames"][5]["role"] = "level 0 step 1"; },
+        {"duplicate role", [](json &j) { j["frames"][5]["role"] = "level 0 step 1"; },
          "manifest.json: frames[5]: role \"level 0 step 1\" is given twice (also frames[1])"},
-        {"pattern without a frame",
-         [](json &j) { j["frames"].erase(j["frames"].begin() + 11); },
+        {"pattern without a frame", [](json &j) { j["frames"].erase(j["frames"].begin() + 11); },
          "manifest.json: frames: no frame for role \"level 2 step 3\" (pattern 11, "
          "pattern_011.png)"},
-        {"file named twice",
-         [](json &j) { j["frames"][2]["file"] = "shot_11.bmp"; },
+        {"file named twice", [](json &j) { j["frames"][2]["file"] = "shot_11.bmp"; },
          "manifest.json: frames[2]: file \"shot_11.bmp\" is named twice (also frames[0])"},
-        {"path in a name",
-         [](json &j) { j["frames"][4]["file"] = "../psp/frame_0004.png"; },
+        {"path in a name", [](json &j) { j["frames"][4]["file"] = "../psp/frame_0004.png"; },
          "manifest.json: frames[4]: file: \"../psp/frame_0004.png\" is not a plain file name"},
-        {"missing field",
-         [](json &j) { j["frames"][0].erase("role"); },
+        {"missing field", [](json &j) { j["frames"][0].erase("role"); },
          "manifest.json: frames[0]: missing field \"role\""},
-        {"unknown field",
-         [](json &j) { j["frames"][0]["roles"] = "x"; },
+        {"unknown field", [](json &j) { j["frames"][0]["roles"] = "x"; },
          "manifest.json: frames[0]: unknown field \"roles\" (known: file, role)"},
-        {"mixed forms",
-         [](json &j) { j["frames"][1] = "shot_10.bmp"; },
+        {"mixed forms", [](json &j) { j["frames"][1] = "shot_10.bmp"; },
          "manifest.json: frames[1]: mixes file names and {\"file\", \"role\"} objects"},
         {"positional count",
-         [](json &j) { j["frames"] = json::array({"a.bmp", "b.bmp"}); },
+         [](json &j) {
+             j["frames"] = json::array({"a.bmp", "b.bmp"});
+         },
          "manifest.json: frames: lists 2 files but the set has 12 patterns"},
-        {"not an array",
-         [](json &j) { j["frames"] = "shot_0.bmp"; },
+        {"not an array", [](json &j) { j["frames"] = "shot_0.bmp"; },
          "manifest.json: frames: must be a non-empty array"},
     };
     for (const auto &c : cases) {
@@ -260,10 +254,10 @@ void opencv_graycode_round_trip(void **) {
         cv::imwrite(pat + "/" + name, g);
         files.push_back(name);
     }
-    spit(pat + "/manifest.json",
-         json{{"method", "foreign"}, {"projector", {{"width", 320}, {"height", 200}}},
-              {"patterns", files}}
-             .dump());
+    spit(pat + "/manifest.json", json{{"method", "foreign"},
+                                      {"projector", {{"width", 320}, {"height", 200}}},
+                                      {"patterns", files}}
+                                     .dump());
     Run r = run("render --scene sphere-on-plane --calib " + kCalib + " --patterns " + pat +
                 " --out " + cap + " --noise 0.5");
     if (r.rc != 0)
@@ -342,18 +336,18 @@ void hostile_files_are_bounded(void **) {
         expect_one_line_error(run(decode_args(s, s, out)),
                               "manifest.json: the manifest is not a regular file",
                               "manifest -> /dev/zero");
-        expect_one_line_error(
-            run("render --scene flat-plane --calib " + kCalib + " --patterns " + s + " --out " +
-                out),
-            "manifest.json: the pattern manifest is not a regular file",
-            "render: manifest -> /dev/zero");
+        expect_one_line_error(run("render --scene flat-plane --calib " + kCalib + " --patterns " +
+                                  s + " --out " + out),
+                              "manifest.json: the pattern manifest is not a regular file",
+                              "render: manifest -> /dev/zero");
     }
     {
         const std::string s = copy_set("zero-frame");
         fs::remove(s + "/frame_0002.png");
         fs::create_symlink("/dev/zero", s + "/frame_0002.png");
         expect_one_line_error(run(decode_args(s, s, out)),
-                              "frame_0002.png: the PNG is not a regular file", "frame -> /dev/zero");
+                              "frame_0002.png: the PNG is not a regular file",
+                              "frame -> /dev/zero");
     }
     {
         const std::string s = copy_set("fifo-frame");
@@ -366,8 +360,8 @@ void hostile_files_are_bounded(void **) {
         const std::string s = copy_set("dir-frame");
         fs::remove(s + "/frame_0001.png");
         fs::create_directory(s + "/frame_0001.png");
-        expect_one_line_error(run(decode_args(s, s, out)),
-                              "frame_0001.png: the PNG is a directory", "frame is a directory");
+        expect_one_line_error(run(decode_args(s, s, out)), "frame_0001.png: the PNG is a directory",
+                              "frame is a directory");
     }
     {
         // A valid 128x96 header followed by 64 MiB (sparse): far more than 128x96 pixels need.

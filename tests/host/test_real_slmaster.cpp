@@ -236,7 +236,8 @@ void decode_gives_the_relief(void **) {
             differ += a != b;
             if (a && b) {
                 ++both;
-                const cv::Vec3f d = ref.r.points.at<cv::Vec3f>(y, x) - cl.r.points.at<cv::Vec3f>(y, x);
+                const cv::Vec3f d =
+                    ref.r.points.at<cv::Vec3f>(y, x) - cl.r.points.at<cv::Vec3f>(y, x);
                 worst = std::max(worst, static_cast<double>(cv::norm(d)));
             }
         }
@@ -274,8 +275,8 @@ void decode_gives_the_relief(void **) {
 void cli_decode_of_the_imported_set(void **) {
     const std::string set = imported();
     const std::string out = g_tmp + "/decoded";
-    const Run r = run("decode --patterns " + set + " --frames " + frames_dir() + " --calib " +
-                      set + "/calib.yml --out " + out);
+    const Run r = run("decode --patterns " + set + " --frames " + frames_dir() + " --calib " + set +
+                      "/calib.yml --out " + out);
     if (r.rc != 0)
         fail_msg("decode: rc %d: %s", r.rc, r.err.c_str());
     const auto rep = nlohmann::json::parse(slurp(out + "/report.json"));
@@ -293,11 +294,13 @@ void cli_decode_of_the_imported_set(void **) {
 } // namespace
 
 int main(int, char **argv) {
-    g_bin = test::cli_path((fs::path(argv[0]).parent_path() / ".." / ".." / "bin" / "fringe").string());
+    g_bin =
+        test::cli_path((fs::path(argv[0]).parent_path() / ".." / ".." / "bin" / "fringe").string());
     const char *env = std::getenv("FRINGE_REAL_DIR");
-    const fs::path root = fs::absolute(fs::path(__FILE__)).parent_path().parent_path().parent_path();
-    g_data = (env && *env ? fs::path(env) : root / ".." / "shared" / "real").string() +
-             "/slmaster-mono";
+    const fs::path root =
+        fs::absolute(fs::path(__FILE__)).parent_path().parent_path().parent_path();
+    g_data =
+        (env && *env ? fs::path(env) : root / ".." / "shared" / "real").string() + "/slmaster-mono";
     if (!fs::exists(g_data + "/L/0.bmp") || !fs::exists(g_data + "/caliInfo.yml")) {
         std::fprintf(stderr,
                      "test_real_slmaster: the real capture is missing: %s (L/0.bmp ... 17.bmp, "

@@ -138,8 +138,8 @@ void write_out(const pat::PatternSet &set, const fringe::geometry::Calibration *
     std::error_code ec;
     check_out_free(out);
     const fs::path outp = fs::path(out).lexically_normal();
-    const fs::path tmp = outp.parent_path() / (".import-" + outp.filename().string() + "-" +
-                                               std::to_string(::getpid()));
+    const fs::path tmp = outp.parent_path() /
+                         (".import-" + outp.filename().string() + "-" + std::to_string(::getpid()));
     fs::remove_all(tmp, ec);
     try {
         pat::write_pattern_set(set, tmp.string());
@@ -268,8 +268,7 @@ int import_slmaster(int argc, char **argv) {
     // Round trip through our parser: the written manifest is one decode accepts.
     s = pat::parse_manifest(pat::manifest_json(s), "imported set");
     check_frames_exist(a.at("--frames"), s.frame_files);
-    const auto calib =
-        fringe::geometry::read_slmaster_calibration(a.at("--calib"), width, height);
+    const auto calib = fringe::geometry::read_slmaster_calibration(a.at("--calib"), width, height);
     write_out(s, &calib, a.at("--out"));
     std::printf("imported %d SLMaster frames of %s as gray-psp (period %d, %d steps, %d Gray bits "
                 "without inverse) into %s; decode with: fringe decode --patterns %s --frames %s "
@@ -280,8 +279,8 @@ int import_slmaster(int argc, char **argv) {
 }
 
 int import_opencv_graycode(int argc, char **argv) {
-    const Args a =
-        parse_args(argc, argv, {"--frames", "--projector", "--out", "--prefix", "--first", "--ext"});
+    const Args a = parse_args(argc, argv,
+                              {"--frames", "--projector", "--out", "--prefix", "--first", "--ext"});
     if (a.horizontal)
         throw Error("--horizontal: not an option of opencv-graycode (it codes both axes)");
     require(a, {"--frames", "--projector", "--out"});

@@ -95,8 +95,7 @@ std::vector<std::string> read_manifest(const std::string &dir, cv::Size &project
         if (!e.is_string() || e.get<std::string>().empty())
             throw Error(path + ": patterns[" + std::to_string(i) + "] must be a file name");
         // The one rule of every manifest reader: plain names inside the manifest's folder.
-        fringe::io::check_plain_name(e.get<std::string>(),
-                                     path + ": pattern file name");
+        fringe::io::check_plain_name(e.get<std::string>(), path + ": pattern file name");
         files.push_back(e.get<std::string>());
     }
     if (files.empty())

@@ -75,8 +75,7 @@ void read_exact(int fd, unsigned char *out, size_t size, const std::string &path
 
 } // namespace
 
-std::string read_bounded_text(const std::string &path, const std::string &what,
-                              size_t max_bytes) {
+std::string read_bounded_text(const std::string &path, const std::string &what, size_t max_bytes) {
     Fd f;
     const size_t size = open_regular(f, path, what);
     if (size > max_bytes)
@@ -98,8 +97,8 @@ read_bounded_binary(const std::string &path, const std::string &what,
         throw Error(path + ": cannot read the " + what + " (" + std::strerror(errno) + ")");
     const size_t max_bytes = limit(head, n, size);
     if (size > max_bytes)
-        throw Error(path + ": the " + what + " is " + mib(size) + ", more than its header allows (" +
-                    mib(max_bytes) + ")");
+        throw Error(path + ": the " + what + " is " + mib(size) +
+                    ", more than its header allows (" + mib(max_bytes) + ")");
     std::vector<unsigned char> bytes(size);
     read_exact(f.fd, bytes.data(), size, path, what);
     return bytes;

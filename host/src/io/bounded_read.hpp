@@ -22,10 +22,9 @@ std::string read_bounded_text(const std::string &path, const std::string &what,
 // The same for binary files whose bound depends on their header: `limit` receives the first
 // bytes of the file (up to 64) and the file size and returns the most bytes the file may hold
 // (it may throw fringe::Error itself, e.g. for a header of the wrong size).
-std::vector<unsigned char>
-read_bounded_binary(const std::string &path, const std::string &what,
-                    const std::function<size_t(const unsigned char *head, size_t n,
-                                               size_t file_size)> &limit);
+std::vector<unsigned char> read_bounded_binary(
+    const std::string &path, const std::string &what,
+    const std::function<size_t(const unsigned char *head, size_t n, size_t file_size)> &limit);
 
 // Throws fringe::Error unless `name` is a plain file name: not empty, no '/' or '\\', not "." or
 // "..", no control characters, at most 255 bytes. Every file a manifest names is a plain name

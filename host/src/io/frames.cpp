@@ -189,11 +189,10 @@ cv::Mat read_frame(const std::string &path, const FrameCheck &check, bool png_on
             constexpr size_t kSlack = size_t(1) << 20; // ancillary chunks, palettes, metadata
             if (hdr.known) {
                 check_camera_size(hdr.width, hdr.height, check, path);
-                const size_t row = (static_cast<size_t>(hdr.width) *
-                                        static_cast<size_t>(hdr.bits_per_pixel) +
-                                    7) /
-                                       8 +
-                                   4; // filter byte / row padding
+                const size_t row =
+                    (static_cast<size_t>(hdr.width) * static_cast<size_t>(hdr.bits_per_pixel) + 7) /
+                        8 +
+                    4; // filter byte / row padding
                 // Twice the raw pixels: no real encoder's output comes near (stored deflate
                 // blocks and RLE add a few per cent at worst).
                 return 2 * row * static_cast<size_t>(hdr.height) + kSlack;
@@ -280,8 +279,7 @@ FrameStack load_frames(const std::string &dir, int count, const FrameFiles &name
             throw Error(p + ": missing frame" +
                         (named ? " (frame " + std::to_string(i) + " of the manifest's \"frames\")"
                                : " (the pattern set needs " + std::to_string(count) +
-                                     " frames, frame_0000.png to " + frame_name(count - 1) +
-                                     ")"));
+                                     " frames, frame_0000.png to " + frame_name(count - 1) + ")"));
         cv::Mat m = read_frame(p, check, !named);
         if (i == 0) {
             st.bits = m.depth() == CV_16U ? 16 : 8;

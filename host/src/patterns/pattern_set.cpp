@@ -517,7 +517,7 @@ void parse_frames(const json &fr, PatternSet &s, int nframes, const std::string 
     const auto roles = frame_roles(s);
     std::vector<std::string> files(static_cast<size_t>(nframes));
     std::vector<int> given(static_cast<size_t>(nframes), -1); // entry that names frame i
-    std::vector<std::pair<std::string, size_t>> seen;          // file name, entry
+    std::vector<std::pair<std::string, size_t>> seen;         // file name, entry
     const bool positional = fr[0].is_string();
     for (size_t i = 0; i < fr.size(); ++i) {
         const std::string wi = w + "[" + std::to_string(i) + "]";
@@ -543,8 +543,8 @@ void parse_frames(const json &fr, PatternSet &s, int nframes, const std::string 
         seen.emplace_back(file, i);
         if (positional) {
             if (fr.size() != static_cast<size_t>(nframes))
-                throw Error(w + ": lists " + std::to_string(fr.size()) +
-                            " files but the set has " + std::to_string(nframes) +
+                throw Error(w + ": lists " + std::to_string(fr.size()) + " files but the set has " +
+                            std::to_string(nframes) +
                             " patterns (or use {\"file\", \"role\"} objects)");
             files[i] = file;
             given[i] = static_cast<int>(i);
@@ -555,8 +555,7 @@ void parse_frames(const json &fr, PatternSet &s, int nframes, const std::string 
             continue;
         }
         const auto r = std::find(roles.begin(), roles.end(), role);
-        if (r == roles.end())
-        {
+        if (r == roles.end()) {
             std::string all;
             for (const auto &x : roles)
                 all += (all.empty() ? "" : ", ") + x;
