@@ -144,6 +144,12 @@ void foreign_names_decode_like_the_contract(void **) {
     if (c.rc != 0)
         fail_msg("positional frames: rc %d: %s", c.rc, c.err.c_str());
     assert_int_equal(points(g_tmp + "/out-positional"), points(g_tmp + "/out-contract"));
+    // The manifest beside the frames: its own pattern images are no stray frames.
+    fs::copy(f.pat + "/manifest.json", f.frames + "/manifest.json");
+    cv::imwrite(f.frames + "/pattern_000.png", cv::Mat(200, 320, CV_8U, cv::Scalar(0)));
+    const Run d = run(decode_args(f.frames, f.frames, g_tmp + "/out-together"));
+    if (d.rc != 0)
+        fail_msg("manifest beside the frames: rc %d: %s", d.rc, d.err.c_str());
 }
 
 void frames_field_errors(void **) {

@@ -77,8 +77,11 @@ std::string run_decode_job(const DecodeJob &job) {
     io::FrameCheck check;
     check.camera = cv::Size(calib.camera.width, calib.camera.height);
     check.calib = job.calib_path;
-    const io::FrameStack frames =
-        io::load_frames(job.frames_dir, count, {set.frame_files, set.ignored_files}, check);
+    io::FrameFiles names{set.frame_files, set.ignored_files};
+    std::error_code same_ec;
+    if (std::filesystem::equivalent(job.patterns_dir, job.frames_dir, same_ec))
+        names.ignored.insert(names.ignored.end(), set.files.begin(), set.files.end());
+    const io::FrameStack frames = io::load_frames(job.frames_dir, count, names, check);
     times.add("load_frames", sw.elapsed_ms());
     Reconstruction r = reconstruct(set, frames, calib, job.device, job.params);
     for (const auto &s : r.times.stages)
