@@ -26,16 +26,18 @@ _Static_assert(PROTO_LOG_HEADER_SIZE + PROTO_LOG_MAX_TEXT <= PROTO_MAX_PAYLOAD, 
 _Static_assert(PROTO_ERROR_SIZE == 2 + 2 + 2 + 1 + 1, "error size");
 _Static_assert(PROTO_SEQ_DONE_SIZE == 2 + 2 + 4 + 4 + 4, "done size");
 _Static_assert(PROTO_CONFIG_SIZE == 2 + 2 + 6 * 4 + 2 + 2, "config size");
+_Static_assert(PROTO_CONFIG_OFF_trig_pulse_us + 2 == PROTO_CONFIG_SIZE,
+               "config fields fill the payload");
 _Static_assert(PROTO_MAX_ENCODED_FRAME <= 1100, "encoded frame bound");
 
 /* ---- the message list ---- */
 static const proto_msg_info_t msg_table[] = {
-#define X_REQ(name, code, layout, size, elem, max_elems, response)                                 \
-    {code, #name,     PROTO_DIR_REQUEST, PROTO_LAYOUT_##layout, size,                              \
-     elem, max_elems, response,          proto_check_##name},
-#define X_DEV(name, code, layout, size, elem, max_elems, response)                                 \
-    {code, #name,     PROTO_DIR_DEVICE, PROTO_LAYOUT_##layout, size,                               \
-     elem, max_elems, response,         proto_check_##name},
+#define X_REQ(name, code, layout, size, elem, max_elems, response, retry)                          \
+    {code,     #name, PROTO_DIR_REQUEST, PROTO_LAYOUT_##layout, size, elem, max_elems,             \
+     response, retry, proto_check_##name},
+#define X_DEV(name, code, layout, size, elem, max_elems, response, retry)                          \
+    {code,     #name, PROTO_DIR_DEVICE,  PROTO_LAYOUT_##layout, size, elem, max_elems,             \
+     response, retry, proto_check_##name},
     PROTO_REQUESTS(X_REQ) PROTO_DEVICE_MESSAGES(X_DEV)
 #undef X_REQ
 #undef X_DEV
@@ -43,7 +45,7 @@ static const proto_msg_info_t msg_table[] = {
 #define MSG_COUNT (sizeof msg_table / sizeof msg_table[0])
 
 /* Every code at most PROTO_MSG_MAX, and one of them equal to it. */
-#define X_MAX(name, code, layout, size, elem, max_elems, response)                                 \
+#define X_MAX(name, code, layout, size, elem, max_elems, response, retry)                          \
     _Static_assert((code) >= 1 && (code) <= PROTO_MSG_MAX, #name " outside 1..PROTO_MSG_MAX");
 PROTO_MESSAGES(X_MAX)
 #undef X_MAX
@@ -630,47 +632,47 @@ proto_status_t proto_seq_done_decode(const uint8_t *p, size_t len, proto_seq_don
     return PROTO_OK;
 }
 
-/* ---- CONFIG: 0 polarity | 2 reserved | 4 min_exposure_us | 8 max_exposure_us | 12 settle_us
- * 16 dead_time_us | 20 strobe_window_us | 24 link_timeout_ms | 28 pattern_count | 30 trig_pulse_us
- */
+/* ---- CONFIG: the fields of PROTO_CONFIG_FIELDS (§4.13) */
+#define CFG_AT(b, name) ((b) + PROTO_CONFIG_OFF_##name)
 static void config_write(const proto_config_t *m, uint8_t *b) {
-    wr_u16(b, m->polarity);
-    wr_u16(b + 2, 0);
-    wr_u32(b + 4, m->min_exposure_us);
-    wr_u32(b + 8, m->max_exposure_us);
-    wr_u32(b + 12, m->settle_us);
-    wr_u32(b + 16, m->dead_time_us);
-    wr_u32(b + 20, m->strobe_window_us);
-    wr_u32(b + 24, m->link_timeout_ms);
-    wr_u16(b + 28, m->pattern_count);
-    wr_u16(b + 30, m->trig_pulse_us);
+    wr_u16(CFG_AT(b, polarity), m->polarity);
+    wr_u16(CFG_AT(b, reserved), 0);
+    wr_u32(CFG_AT(b, min_exposure_us), m->min_exposure_us);
+    wr_u32(CFG_AT(b, max_exposure_us), m->max_exposure_us);
+    wr_u32(CFG_AT(b, settle_us), m->settle_us);
+    wr_u32(CFG_AT(b, dead_time_us), m->dead_time_us);
+    wr_u32(CFG_AT(b, strobe_window_us), m->strobe_window_us);
+    wr_u32(CFG_AT(b, link_timeout_ms), m->link_timeout_ms);
+    wr_u16(CFG_AT(b, pattern_count), m->pattern_count);
+    wr_u16(CFG_AT(b, trig_pulse_us), m->trig_pulse_us);
 }
 static void config_read(const uint8_t *b, proto_config_t *m) {
-    m->polarity = rd_u16(b);
-    m->min_exposure_us = rd_u32(b + 4);
-    m->max_exposure_us = rd_u32(b + 8);
-    m->settle_us = rd_u32(b + 12);
-    m->dead_time_us = rd_u32(b + 16);
-    m->strobe_window_us = rd_u32(b + 20);
-    m->link_timeout_ms = rd_u32(b + 24);
-    m->pattern_count = rd_u16(b + 28);
-    m->trig_pulse_us = rd_u16(b + 30);
+    m->polarity = rd_u16(CFG_AT(b, polarity));
+    m->min_exposure_us = rd_u32(CFG_AT(b, min_exposure_us));
+    m->max_exposure_us = rd_u32(CFG_AT(b, max_exposure_us));
+    m->settle_us = rd_u32(CFG_AT(b, settle_us));
+    m->dead_time_us = rd_u32(CFG_AT(b, dead_time_us));
+    m->strobe_window_us = rd_u32(CFG_AT(b, strobe_window_us));
+    m->link_timeout_ms = rd_u32(CFG_AT(b, link_timeout_ms));
+    m->pattern_count = rd_u16(CFG_AT(b, pattern_count));
+    m->trig_pulse_us = rd_u16(CFG_AT(b, trig_pulse_us));
 }
+#undef CFG_AT
 
 proto_status_t proto_config_check(const proto_config_t *m, uint16_t *field_offset) {
     uint16_t off = 0xFFFF;
     if (m->polarity & (uint16_t)~PROTO_LINE_MASK)
-        off = 0;
+        off = PROTO_CONFIG_OFF_polarity;
     else if (m->min_exposure_us == 0)
-        off = 4;
+        off = PROTO_CONFIG_OFF_min_exposure_us;
     else if (m->max_exposure_us < m->min_exposure_us)
-        off = 8;
+        off = PROTO_CONFIG_OFF_max_exposure_us;
     else if (m->strobe_window_us == 0)
-        off = 20;
+        off = PROTO_CONFIG_OFF_strobe_window_us;
     else if (m->pattern_count == 0 || m->pattern_count > 256)
-        off = 28;
+        off = PROTO_CONFIG_OFF_pattern_count;
     else if (m->trig_pulse_us == 0)
-        off = 30;
+        off = PROTO_CONFIG_OFF_trig_pulse_us;
     if (off == 0xFFFF)
         return PROTO_OK;
     if (field_offset)

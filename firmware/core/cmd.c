@@ -275,7 +275,7 @@ void core_cmd_handle(const proto_header_t *h, const uint8_t *payload) {
     }
     /* 4. the handler: state, then meaning. */
     switch (h->type) {
-#define X_DISPATCH(name, code, layout, size, elem, max_elems, response)                            \
+#define X_DISPATCH(name, code, layout, size, elem, max_elems, response, retry)                     \
     case PROTO_MSG_##name:                                                                         \
         on_##name(h, payload);                                                                     \
         break;

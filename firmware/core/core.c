@@ -70,27 +70,27 @@ proto_status_t core_config_apply(const proto_config_t *cfg, uint16_t *detail) {
     }
     const uint64_t max32 = 0xFFFFFFFFu;
     if (core_us_to_ticks(cfg->min_exposure_us) == 0) {
-        *detail = 4;
+        *detail = PROTO_CONFIG_OFF_min_exposure_us;
         return PROTO_ERR_CONFIG;
     }
     if (core_us_to_ticks(cfg->max_exposure_us) > max32) {
-        *detail = 8;
+        *detail = PROTO_CONFIG_OFF_max_exposure_us;
         return PROTO_ERR_CONFIG;
     }
     if (core_us_to_ticks(cfg->settle_us) > max32) {
-        *detail = 12;
+        *detail = PROTO_CONFIG_OFF_settle_us;
         return PROTO_ERR_CONFIG;
     }
     if (core_us_to_ticks(cfg->dead_time_us) > max32) {
-        *detail = 16;
+        *detail = PROTO_CONFIG_OFF_dead_time_us;
         return PROTO_ERR_CONFIG;
     }
     if (core_us_to_ticks(cfg->strobe_window_us) > max32) {
-        *detail = 20;
+        *detail = PROTO_CONFIG_OFF_strobe_window_us;
         return PROTO_ERR_CONFIG;
     }
     if (core_us_to_ticks(cfg->trig_pulse_us) == 0) {
-        *detail = 30;
+        *detail = PROTO_CONFIG_OFF_trig_pulse_us;
         return PROTO_ERR_CONFIG;
     }
     g_core.cfg = *cfg;

@@ -46,7 +46,7 @@ proto_status_t core_seq_validate(uint16_t *detail) {
     /* Master mode programs the next step's pulses `notice` ticks ahead, while the dead time
      * runs: the dead time must cover that notice (detail: the dead_time_us field offset). */
     if (g_core.mode == PROTO_MODE_MASTER && core_us_to_ticks(c->dead_time_us) < g_core.notice) {
-        *detail = 16;
+        *detail = PROTO_CONFIG_OFF_dead_time_us;
         return PROTO_ERR_CONFIG;
     }
     for (uint16_t i = 0; i < g_core.step_count; i++) {

@@ -90,7 +90,7 @@ static void messages_match_the_list(void **state) {
     assert_int_equal((size_t)n, count); /* every entry documented, nothing else */
     for (int i = 0; i < n; i++) {
         const row_t *r = &rows[i];
-        assert_int_equal(r->ncols, 8);
+        assert_int_equal(r->ncols, 9);
         unsigned code = (unsigned)strtoul(r->cell[0], NULL, 16);
         const proto_msg_info_t *m = proto_msg_info((uint8_t)code);
         if (!m)
@@ -102,6 +102,11 @@ static void messages_match_the_list(void **state) {
         assert_int_equal(atoi(r->cell[5]), m->elem);
         assert_int_equal(atoi(r->cell[6]), m->max_elems);
         assert_int_equal(atoi(r->cell[7]), m->response);
+        if (strcmp(r->cell[8], m->retry ? "yes" : "no"))
+            fail_msg("spec row %s %s: retry '%s', PROTO_MESSAGES says %s", r->cell[0], r->cell[1],
+                     r->cell[8], m->retry ? "yes" : "no");
+        if (m->retry && m->dir != PROTO_DIR_REQUEST)
+            fail_msg("%s: only a request can be retried", m->name);
         assert_string_equal(proto_type_str(m->type), m->name);
         assert_int_equal(proto_type_is_request(m->type), m->dir == PROTO_DIR_REQUEST);
     }
@@ -215,12 +220,43 @@ static void field_checks_name_offsets(void **state) {
     }
 }
 
+/* §4.13's CONFIG field table against PROTO_CONFIG_FIELDS: offset, size and name, both ways. */
+static void config_fields_match_the_list(void **state) {
+    (void)state;
+    static const struct {
+        const char *name;
+        unsigned off, size;
+    } fields[] = {
+#define X_FIELD(name, off, size) {#name, off, size},
+        PROTO_CONFIG_FIELDS(X_FIELD)
+#undef X_FIELD
+    };
+    const size_t nfields = sizeof fields / sizeof fields[0];
+    row_t rows[MAX_ROWS];
+    int n = read_table("config", rows);
+    assert_int_equal((size_t)n, nfields);
+    unsigned end = 0;
+    for (size_t i = 0; i < nfields; i++) {
+        const row_t *r = &rows[i];
+        if (r->ncols < 3)
+            fail_msg("config row %zu: %d cells, want off | size | field", i, r->ncols);
+        unsigned off = (unsigned)strtoul(r->cell[0], NULL, 10);
+        unsigned size = (unsigned)strtoul(r->cell[1], NULL, 10);
+        if (strcmp(r->cell[2], fields[i].name) || off != fields[i].off || size != fields[i].size)
+            fail_msg("config field %zu: spec says %s at %u (%u bytes), PROTO_CONFIG_FIELDS says "
+                     "%s at %u (%u bytes)",
+                     i, r->cell[2], off, size, fields[i].name, fields[i].off, fields[i].size);
+        assert_int_equal(fields[i].off, end); /* contiguous */
+        end += fields[i].size;
+    }
+    assert_int_equal(end, PROTO_CONFIG_SIZE);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(messages_match_the_list),
-        cmocka_unit_test(statuses_match_the_list),
-        cmocka_unit_test(detail_kinds_match_the_list),
-        cmocka_unit_test(field_checks_name_offsets),
+        cmocka_unit_test(messages_match_the_list),      cmocka_unit_test(statuses_match_the_list),
+        cmocka_unit_test(detail_kinds_match_the_list),  cmocka_unit_test(field_checks_name_offsets),
+        cmocka_unit_test(config_fields_match_the_list),
     };
     return cmocka_run_group_tests_name("PROTOCOL.md tables against the code", tests, NULL, NULL);
 }

@@ -19,85 +19,102 @@
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
-static void decode_message(uint8_t type, const uint8_t *p, size_t n) {
-    union {
-        proto_result_t r;
-        proto_hello_t h;
-        proto_info_t i;
-        proto_ping_t pi;
-        proto_pong_t po;
-        proto_seq_begin_t sb;
-        proto_seq_chunk_t sc;
-        proto_seq_commit_t cm;
-        proto_status_report_t st;
-        proto_event_batch_t eb;
-        proto_event_loss_t el;
-        proto_log_t lg;
-        proto_error_t er;
-        proto_seq_done_t sd;
-        proto_config_t cf;
-        proto_config_resp_t cr;
-        proto_reboot_t rb;
-    } u;
-    switch (type) {
-        case PROTO_MSG_HELLO:
-            proto_hello_decode(p, n, &u.h);
-            proto_info_decode(p, n, &u.i);
-            break;
-        case PROTO_MSG_PING:
-            proto_ping_decode(p, n, &u.pi);
-            proto_pong_decode(p, n, &u.po);
-            break;
-        case PROTO_MSG_SEQ_BEGIN:
-            proto_seq_begin_decode(p, n, &u.sb);
-            break;
-        case PROTO_MSG_SEQ_CHUNK:
-            if (proto_seq_chunk_decode(p, n, &u.sc) == PROTO_OK) {
-                for (uint16_t k = 0; k < u.sc.count; k++) {
-                    proto_step_t s;
-                    proto_chunk_step(&u.sc, k, &s);
-                }
-            }
-            break;
-        case PROTO_MSG_SEQ_COMMIT:
-            proto_seq_commit_decode(p, n, &u.cm);
-            break;
-        case PROTO_MSG_STATUS:
-            proto_status_report_decode(p, n, &u.st);
-            break;
-        case PROTO_MSG_EVENT:
-            if (proto_event_batch_decode(p, n, &u.eb) == PROTO_OK) {
-                for (uint16_t k = 0; k < u.eb.count; k++) {
-                    proto_event_t e;
-                    proto_batch_event(&u.eb, k, &e);
-                }
-            }
-            break;
-        case PROTO_MSG_EVENT_LOSS:
-            proto_event_loss_decode(p, n, &u.el);
-            break;
-        case PROTO_MSG_LOG:
-            proto_log_decode(p, n, &u.lg);
-            break;
-        case PROTO_MSG_ERROR:
-            proto_error_decode(p, n, &u.er);
-            break;
-        case PROTO_MSG_SEQ_DONE:
-            proto_seq_done_decode(p, n, &u.sd);
-            break;
-        case PROTO_MSG_CONFIG_SET:
-            proto_config_decode(p, n, &u.cf);
-            break;
-        case PROTO_MSG_CONFIG_GET:
-            proto_config_resp_decode(p, n, &u.cr);
-            break;
-        case PROTO_MSG_REBOOT_BOOT:
-            proto_reboot_decode(p, n, &u.rb);
-            break;
-        default:
-            proto_result_decode(p, n, &u.r);
-            break;
+/* One decoder run per type of the message list (PROTO_MESSAGES): a type added to the list
+ * without its fuzz_<NAME> here does not compile. A request's payload also goes through the
+ * decoder of its response. */
+typedef void (*fuzz_fn)(const uint8_t *p, size_t n);
+
+static void fuzz_HELLO(const uint8_t *p, size_t n) {
+    proto_hello_t h;
+    proto_info_t i;
+    proto_hello_decode(p, n, &h);
+    proto_info_decode(p, n, &i);
+}
+static void fuzz_PING(const uint8_t *p, size_t n) {
+    proto_ping_t pi;
+    proto_pong_t po;
+    proto_ping_decode(p, n, &pi);
+    proto_pong_decode(p, n, &po);
+}
+static void fuzz_SEQ_BEGIN(const uint8_t *p, size_t n) {
+    proto_seq_begin_t m;
+    proto_seq_begin_decode(p, n, &m);
+}
+static void fuzz_SEQ_CHUNK(const uint8_t *p, size_t n) {
+    proto_seq_chunk_t m;
+    if (proto_seq_chunk_decode(p, n, &m) == PROTO_OK) {
+        for (uint16_t k = 0; k < m.count; k++) {
+            proto_step_t s;
+            proto_chunk_step(&m, k, &s);
+        }
     }
+}
+static void fuzz_SEQ_COMMIT(const uint8_t *p, size_t n) {
+    proto_seq_commit_t m;
+    proto_seq_commit_decode(p, n, &m);
+}
+static void fuzz_result(const uint8_t *p, size_t n) {
+    proto_result_t m;
+    proto_result_decode(p, n, &m);
+}
+static void fuzz_START(const uint8_t *p, size_t n) {
+    fuzz_result(p, n);
+}
+static void fuzz_STOP(const uint8_t *p, size_t n) {
+    fuzz_result(p, n);
+}
+static void fuzz_STATUS(const uint8_t *p, size_t n) {
+    proto_status_report_t m;
+    proto_status_report_decode(p, n, &m);
+}
+static void fuzz_CONFIG_SET(const uint8_t *p, size_t n) {
+    proto_config_t m;
+    proto_config_decode(p, n, &m);
+}
+static void fuzz_CONFIG_GET(const uint8_t *p, size_t n) {
+    proto_config_resp_t m;
+    proto_config_resp_decode(p, n, &m);
+}
+static void fuzz_REBOOT_BOOT(const uint8_t *p, size_t n) {
+    proto_reboot_t m;
+    proto_reboot_decode(p, n, &m);
+}
+static void fuzz_EVENT(const uint8_t *p, size_t n) {
+    proto_event_batch_t m;
+    if (proto_event_batch_decode(p, n, &m) == PROTO_OK) {
+        for (uint16_t k = 0; k < m.count; k++) {
+            proto_event_t e;
+            proto_batch_event(&m, k, &e);
+        }
+    }
+}
+static void fuzz_EVENT_LOSS(const uint8_t *p, size_t n) {
+    proto_event_loss_t m;
+    proto_event_loss_decode(p, n, &m);
+}
+static void fuzz_LOG(const uint8_t *p, size_t n) {
+    proto_log_t m;
+    proto_log_decode(p, n, &m);
+}
+static void fuzz_ERROR(const uint8_t *p, size_t n) {
+    proto_error_t m;
+    proto_error_decode(p, n, &m);
+}
+static void fuzz_SEQ_DONE(const uint8_t *p, size_t n) {
+    proto_seq_done_t m;
+    proto_seq_done_decode(p, n, &m);
+}
+
+static void decode_message(uint8_t type, const uint8_t *p, size_t n) {
+    static const fuzz_fn by_type[PROTO_MSG_MAX + 1u] = {
+#define X_FUZZ(name, code, layout, size, elem, max_elems, response, retry) [code] = fuzz_##name,
+        PROTO_MESSAGES(X_FUZZ)
+#undef X_FUZZ
+    };
+    if (type <= PROTO_MSG_MAX && by_type[type])
+        by_type[type](p, n);
+    else
+        fuzz_result(p, n); /* an unknown type: the 4-byte result prefix */
 }
 
 /* What the spec says a frame with good CRC and COBS, of `n` raw bytes (header + payload), is. */

@@ -25,7 +25,8 @@ extern "C" {
 #endif
 
 /* ---- Message types ----
- * The single list of message types: X(NAME, code, layout, size, elem, max_elems, response).
+ * The single list of message types:
+ *   X(NAME, code, layout, size, elem, max_elems, response, retry).
  *   layout   FIXED: `size` bytes; a longer payload is a later minor revision and the bytes past
  *                   `size` are ignored (one rule for every fixed-size type, applied by
  *                   proto_msg_check(), never by a handler).
@@ -33,6 +34,8 @@ extern "C" {
  *            TEXT:  `size` header bytes, then 0..max_elems bytes of text.
  *   response payload size of the successful response (requests only; a refused request is
  *            answered with the 4-byte result alone).
+ *   retry    1: a request the host may send again after a timeout (it changes nothing on the
+ *            device); 0 for every other type.
  * PROTO_REQUESTS go host -> device, PROTO_DEVICE_MESSAGES device -> host (unsolicited). They
  * generate proto_type_t, the names, the direction, the sizes, the per-type payload check
  * (proto_check_<NAME>, which every entry must define) and the firmware's dispatch, so a type
@@ -40,28 +43,28 @@ extern "C" {
  * test_spec.c compares the two). */
 /* clang-format off */
 #define PROTO_REQUESTS(X)                                                                          \
-    X(HELLO,       0x01, FIXED, PROTO_HELLO_SIZE,        0,                0,  PROTO_INFO_SIZE)    \
-    X(PING,        0x02, FIXED, PROTO_PING_SIZE,         0,                0,  PROTO_PONG_SIZE)    \
-    X(SEQ_BEGIN,   0x03, FIXED, PROTO_SEQ_BEGIN_SIZE,    0,                0,  PROTO_RESULT_SIZE)  \
-    X(SEQ_CHUNK,   0x04, ARRAY, PROTO_CHUNK_HEADER_SIZE, PROTO_STEP_SIZE,  PROTO_MAX_CHUNK_STEPS, PROTO_RESULT_SIZE) \
-    X(SEQ_COMMIT,  0x05, FIXED, PROTO_SEQ_COMMIT_SIZE,   0,                0,  PROTO_RESULT_SIZE)  \
-    X(START,       0x06, FIXED, 0,                       0,                0,  PROTO_RESULT_SIZE)  \
-    X(STOP,        0x07, FIXED, 0,                       0,                0,  PROTO_RESULT_SIZE)  \
-    X(STATUS,      0x08, FIXED, 0,                       0,                0,  PROTO_STATUS_REPORT_SIZE) \
-    X(CONFIG_SET,  0x0D, FIXED, PROTO_CONFIG_SIZE,       0,                0,  PROTO_RESULT_SIZE)  \
-    X(CONFIG_GET,  0x0E, FIXED, 0,                       0,                0,  PROTO_CONFIG_RESP_SIZE) \
-    X(REBOOT_BOOT, 0x0F, FIXED, PROTO_REBOOT_SIZE,       0,                0,  PROTO_RESULT_SIZE)
+    X(HELLO,       0x01, FIXED, PROTO_HELLO_SIZE,        0,                0,  PROTO_INFO_SIZE, 1) \
+    X(PING,        0x02, FIXED, PROTO_PING_SIZE,         0,                0,  PROTO_PONG_SIZE, 1) \
+    X(SEQ_BEGIN,   0x03, FIXED, PROTO_SEQ_BEGIN_SIZE,    0,                0,  PROTO_RESULT_SIZE, 0) \
+    X(SEQ_CHUNK,   0x04, ARRAY, PROTO_CHUNK_HEADER_SIZE, PROTO_STEP_SIZE,  PROTO_MAX_CHUNK_STEPS, PROTO_RESULT_SIZE, 0) \
+    X(SEQ_COMMIT,  0x05, FIXED, PROTO_SEQ_COMMIT_SIZE,   0,                0,  PROTO_RESULT_SIZE, 0) \
+    X(START,       0x06, FIXED, 0,                       0,                0,  PROTO_RESULT_SIZE, 0) \
+    X(STOP,        0x07, FIXED, 0,                       0,                0,  PROTO_RESULT_SIZE, 0) \
+    X(STATUS,      0x08, FIXED, 0,                       0,                0,  PROTO_STATUS_REPORT_SIZE, 1) \
+    X(CONFIG_SET,  0x0D, FIXED, PROTO_CONFIG_SIZE,       0,                0,  PROTO_RESULT_SIZE, 0) \
+    X(CONFIG_GET,  0x0E, FIXED, 0,                       0,                0,  PROTO_CONFIG_RESP_SIZE, 1) \
+    X(REBOOT_BOOT, 0x0F, FIXED, PROTO_REBOOT_SIZE,       0,                0,  PROTO_RESULT_SIZE, 0)
 #define PROTO_DEVICE_MESSAGES(X)                                                                   \
-    X(EVENT,       0x09, ARRAY, PROTO_EVENT_HEADER_SIZE, PROTO_EVENT_SIZE, PROTO_MAX_EVENTS_PER_BATCH, 0) \
-    X(EVENT_LOSS,  0x0A, FIXED, PROTO_EVENT_LOSS_SIZE,   0,                0,   0)                 \
-    X(LOG,         0x0B, TEXT,  PROTO_LOG_HEADER_SIZE,   1,                PROTO_LOG_MAX_TEXT, 0) \
-    X(ERROR,       0x0C, FIXED, PROTO_ERROR_SIZE,        0,                0,   0)                 \
-    X(SEQ_DONE,    0x10, FIXED, PROTO_SEQ_DONE_SIZE,     0,                0,   0)
+    X(EVENT,       0x09, ARRAY, PROTO_EVENT_HEADER_SIZE, PROTO_EVENT_SIZE, PROTO_MAX_EVENTS_PER_BATCH, 0, 0) \
+    X(EVENT_LOSS,  0x0A, FIXED, PROTO_EVENT_LOSS_SIZE,   0,                0,   0, 0) \
+    X(LOG,         0x0B, TEXT,  PROTO_LOG_HEADER_SIZE,   1,                PROTO_LOG_MAX_TEXT, 0, 0) \
+    X(ERROR,       0x0C, FIXED, PROTO_ERROR_SIZE,        0,                0,   0, 0) \
+    X(SEQ_DONE,    0x10, FIXED, PROTO_SEQ_DONE_SIZE,     0,                0,   0, 0)
 /* clang-format on */
 #define PROTO_MESSAGES(X) PROTO_REQUESTS(X) PROTO_DEVICE_MESSAGES(X)
 
 typedef enum {
-#define PROTO_X_MSG_ENUM(name, code, layout, size, elem, max_elems, response)                      \
+#define PROTO_X_MSG_ENUM(name, code, layout, size, elem, max_elems, response, retry)                      \
     PROTO_MSG_##name = code,
     PROTO_MESSAGES(PROTO_X_MSG_ENUM)
 #undef PROTO_X_MSG_ENUM
@@ -88,10 +91,11 @@ typedef struct {
     uint16_t elem;      /* ARRAY: element size; TEXT: 1 */
     uint16_t max_elems; /* ARRAY: most elements; TEXT: most text bytes */
     uint16_t response;  /* requests: size of the successful response payload */
+    bool retry;         /* requests the host may re-send after a timeout */
     proto_check_fn check;
 } proto_msg_info_t;
 
-#define PROTO_X_MSG_CHECK(name, code, layout, size, elem, max_elems, response)                     \
+#define PROTO_X_MSG_CHECK(name, code, layout, size, elem, max_elems, response, retry)                     \
     proto_status_t proto_check_##name(const uint8_t *p, size_t len, uint16_t *detail);
 PROTO_MESSAGES(PROTO_X_MSG_CHECK)
 #undef PROTO_X_MSG_CHECK
@@ -355,7 +359,28 @@ proto_status_t proto_seq_done_encode(const proto_seq_done_t *m, uint8_t *buf, si
                                      size_t *len);
 proto_status_t proto_seq_done_decode(const uint8_t *p, size_t len, proto_seq_done_t *m);
 
-/* ---- CONFIG_SET / CONFIG response ---- */
+/* ---- CONFIG_SET / CONFIG response ----
+ * The payload's fields, X(name, offset, size): PROTOCOL.md §4.13 is the same table (tests/common/
+ * test_spec.c compares the two). They name the offsets the codec reads and writes and the
+ * `detail` of a CONFIG refusal (PROTO_CONFIG_OFF_<name>). */
+/* clang-format off */
+#define PROTO_CONFIG_FIELDS(X)                                                                     \
+    X(polarity,          0, 2)                                                                     \
+    X(reserved,          2, 2)                                                                     \
+    X(min_exposure_us,   4, 4)                                                                     \
+    X(max_exposure_us,   8, 4)                                                                     \
+    X(settle_us,        12, 4)                                                                     \
+    X(dead_time_us,     16, 4)                                                                     \
+    X(strobe_window_us, 20, 4)                                                                     \
+    X(link_timeout_ms,  24, 4)                                                                     \
+    X(pattern_count,    28, 2)                                                                     \
+    X(trig_pulse_us,    30, 2)
+/* clang-format on */
+enum {
+#define PROTO_X_CONFIG_OFF(name, off, size) PROTO_CONFIG_OFF_##name = off,
+    PROTO_CONFIG_FIELDS(PROTO_X_CONFIG_OFF)
+#undef PROTO_X_CONFIG_OFF
+};
 typedef struct {
     uint16_t polarity;         /* bit per proto_line_t: 1 = active low */
     uint32_t min_exposure_us;  /* >= 1 */

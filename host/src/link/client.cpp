@@ -10,9 +10,10 @@ namespace fringe::link {
 
 namespace {
 
+// Requests the message list marks `retry`: they change nothing on the device.
 bool idempotent(std::uint8_t type) {
-    return type == PROTO_MSG_HELLO || type == PROTO_MSG_PING || type == PROTO_MSG_STATUS ||
-           type == PROTO_MSG_CONFIG_GET;
+    const proto_msg_info_t *m = proto_msg_info(type);
+    return m && m->retry;
 }
 
 // The device could not read the frame, so it did nothing: re-sending is safe for any request.
@@ -171,103 +172,120 @@ void Client::handle_frame(const proto_header_t &h, const std::uint8_t *payload) 
         return;
     }
     DeviceEvent ev;
+    bool push = false;
     switch (h.type) {
-        case PROTO_MSG_EVENT: {
-            proto_event_batch_t b;
-            if (proto_event_batch_decode(payload, h.length, &b) != PROTO_OK) {
-                stats_.bad_frames_in++;
-                return;
-            }
-            if (have_expected_ && b.first_index != expected_index_) {
-                DeviceEvent gap;
-                if (b.first_index > expected_index_) {
-                    gap.kind = DeviceEvent::Kind::Gap;
-                    gap.first_index = expected_index_;
-                    gap.lost = b.first_index - expected_index_;
-                } else {
-                    gap.kind = DeviceEvent::Kind::Restarted;
-                    gap.first_index = b.first_index;
-                    gap.text = "event index went back from " + std::to_string(expected_index_) +
-                               " to " + std::to_string(b.first_index);
-                }
-                push_event(gap);
-            }
-            have_expected_ = true;
-            expected_index_ = b.first_index + b.count;
-            ev.kind = DeviceEvent::Kind::Records;
-            ev.first_index = b.first_index;
-            ev.records.resize(b.count);
-            for (std::uint16_t i = 0; i < b.count; i++)
-                proto_batch_event(&b, i, &ev.records[i]);
-            break;
-        }
-        case PROTO_MSG_EVENT_LOSS:
-            if (proto_event_loss_decode(payload, h.length, &ev.loss) != PROTO_OK) {
-                stats_.bad_frames_in++;
-                return;
-            }
-            ev.kind = DeviceEvent::Kind::Loss;
-            ev.first_index = ev.loss.first_lost_index;
-            ev.lost = ev.loss.lost;
-            break;
-        case PROTO_MSG_SEQ_DONE:
-            if (proto_seq_done_decode(payload, h.length, &ev.done) != PROTO_OK) {
-                stats_.bad_frames_in++;
-                return;
-            }
-            ev.kind = DeviceEvent::Kind::SeqDone;
-            break;
-        case PROTO_MSG_LOG: {
-            proto_log_t lg;
-            if (proto_log_decode(payload, h.length, &lg) != PROTO_OK) {
-                stats_.bad_frames_in++;
-                return;
-            }
-            ev.kind = DeviceEvent::Kind::Log;
-            ev.level = lg.level;
-            ev.text.assign(lg.text, lg.text_len);
-            break;
-        }
-        case PROTO_MSG_ERROR: {
-            proto_error_t er;
-            if (proto_error_decode(payload, h.length, &er) != PROTO_OK) {
-                stats_.bad_frames_in++;
-                return;
-            }
-            // About the pending request: the device could not read it (re-send) or refused it.
-            if (waiting_ && !have_response_ &&
-                (er.ref_seq == waiting_seq_ ||
-                 (er.ref_seq == 0xFFFF && unread_status(er.status)))) {
-                if (unread_status(er.status)) {
-                    unread_ = true;
-                } else {
-                    // Answer the request with the error as its result.
-                    response_.header = h;
-                    response_.header.type = waiting_type_;
-                    std::uint8_t res[PROTO_RESULT_SIZE];
-                    proto_result_t r{er.status, er.detail};
-                    size_t len = 0;
-                    proto_result_encode(&r, res, sizeof res, &len);
-                    response_.payload.assign(res, res + len);
-                    have_response_ = true;
-                }
-                cv_.notify_all();
-                return;
-            }
-            if (er.ref_seq != 0xFFFF) {
-                stats_.stale_responses++;
-                return;
-            }
-            ev.kind = DeviceEvent::Kind::DeviceFault;
-            ev.error = er;
-            ev.text = describe_status(er.ref_type, er.status, er.detail);
-            break;
-        }
+#define X_UNSOLICITED(name, code, layout, size, elem, max_elems, response, retry)                  \
+    case PROTO_MSG_##name:                                                                         \
+        push = on_##name(h, payload, ev);                                                          \
+        break;
+        PROTO_DEVICE_MESSAGES(X_UNSOLICITED)
+#undef X_UNSOLICITED
         default:
             stats_.bad_frames_in++;
             return;
     }
-    push_event(std::move(ev));
+    if (push)
+        push_event(std::move(ev));
+}
+
+// One handler per device message of the list (PROTO_DEVICE_MESSAGES), called with mutex_ held:
+// true when `ev` is to be queued; false when the frame was counted and dropped, or answered the
+// pending request.
+bool Client::on_EVENT(const proto_header_t &h, const std::uint8_t *payload, DeviceEvent &ev) {
+    proto_event_batch_t b;
+    if (proto_event_batch_decode(payload, h.length, &b) != PROTO_OK) {
+        stats_.bad_frames_in++;
+        return false;
+    }
+    if (have_expected_ && b.first_index != expected_index_) {
+        DeviceEvent gap;
+        if (b.first_index > expected_index_) {
+            gap.kind = DeviceEvent::Kind::Gap;
+            gap.first_index = expected_index_;
+            gap.lost = b.first_index - expected_index_;
+        } else {
+            gap.kind = DeviceEvent::Kind::Restarted;
+            gap.first_index = b.first_index;
+            gap.text = "event index went back from " + std::to_string(expected_index_) + " to " +
+                       std::to_string(b.first_index);
+        }
+        push_event(gap);
+    }
+    have_expected_ = true;
+    expected_index_ = b.first_index + b.count;
+    ev.kind = DeviceEvent::Kind::Records;
+    ev.first_index = b.first_index;
+    ev.records.resize(b.count);
+    for (std::uint16_t i = 0; i < b.count; i++)
+        proto_batch_event(&b, i, &ev.records[i]);
+    return true;
+}
+
+bool Client::on_EVENT_LOSS(const proto_header_t &h, const std::uint8_t *payload, DeviceEvent &ev) {
+    if (proto_event_loss_decode(payload, h.length, &ev.loss) != PROTO_OK) {
+        stats_.bad_frames_in++;
+        return false;
+    }
+    ev.kind = DeviceEvent::Kind::Loss;
+    ev.first_index = ev.loss.first_lost_index;
+    ev.lost = ev.loss.lost;
+    return true;
+}
+
+bool Client::on_SEQ_DONE(const proto_header_t &h, const std::uint8_t *payload, DeviceEvent &ev) {
+    if (proto_seq_done_decode(payload, h.length, &ev.done) != PROTO_OK) {
+        stats_.bad_frames_in++;
+        return false;
+    }
+    ev.kind = DeviceEvent::Kind::SeqDone;
+    return true;
+}
+
+bool Client::on_LOG(const proto_header_t &h, const std::uint8_t *payload, DeviceEvent &ev) {
+    proto_log_t lg;
+    if (proto_log_decode(payload, h.length, &lg) != PROTO_OK) {
+        stats_.bad_frames_in++;
+        return false;
+    }
+    ev.kind = DeviceEvent::Kind::Log;
+    ev.level = lg.level;
+    ev.text.assign(lg.text, lg.text_len);
+    return true;
+}
+
+bool Client::on_ERROR(const proto_header_t &h, const std::uint8_t *payload, DeviceEvent &ev) {
+    proto_error_t er;
+    if (proto_error_decode(payload, h.length, &er) != PROTO_OK) {
+        stats_.bad_frames_in++;
+        return false;
+    }
+    // About the pending request: the device could not read it (re-send) or refused it.
+    if (waiting_ && !have_response_ &&
+        (er.ref_seq == waiting_seq_ || (er.ref_seq == 0xFFFF && unread_status(er.status)))) {
+        if (unread_status(er.status)) {
+            unread_ = true;
+        } else {
+            // Answer the request with the error as its result.
+            response_.header = h;
+            response_.header.type = waiting_type_;
+            std::uint8_t res[PROTO_RESULT_SIZE];
+            proto_result_t r{er.status, er.detail};
+            size_t len = 0;
+            proto_result_encode(&r, res, sizeof res, &len);
+            response_.payload.assign(res, res + len);
+            have_response_ = true;
+        }
+        cv_.notify_all();
+        return false;
+    }
+    if (er.ref_seq != 0xFFFF) {
+        stats_.stale_responses++;
+        return false;
+    }
+    ev.kind = DeviceEvent::Kind::DeviceFault;
+    ev.error = er;
+    ev.text = describe_status(er.ref_type, er.status, er.detail);
+    return true;
 }
 
 void Client::send_frame(std::uint8_t type, std::uint16_t seq,

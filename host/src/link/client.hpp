@@ -110,6 +110,10 @@ class Client {
   private:
     void reader();
     void handle_frame(const proto_header_t &h, const std::uint8_t *payload);
+#define X_UNSOLICITED(name, code, layout, size, elem, max_elems, response, retry)                  \
+    bool on_##name(const proto_header_t &h, const std::uint8_t *payload, DeviceEvent &ev);
+    PROTO_DEVICE_MESSAGES(X_UNSOLICITED)
+#undef X_UNSOLICITED
     void push_event(DeviceEvent ev);
     void send_frame(std::uint8_t type, std::uint16_t seq, const std::vector<std::uint8_t> &payload);
 

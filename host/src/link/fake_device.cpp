@@ -244,125 +244,144 @@ void FakeDevice::handle(const proto_header_t &h, const std::uint8_t *p) {
         }
     }
     switch (h.type) {
-        case PROTO_MSG_HELLO: {
-            proto_info_t i = info;
-            i.result = {PROTO_OK, 0};
-            respond(h, enc(i, proto_info_encode));
-            return;
-        }
-        case PROTO_MSG_PING: {
-            proto_ping_t pi{};
-            if (proto_ping_decode(p, h.length, &pi) != PROTO_OK)
-                return result(h, PROTO_ERR_LENGTH);
-            proto_pong_t po{};
-            po.token = pi.token;
-            po.device_ticks = ticks_;
-            respond(h, enc(po, proto_pong_encode));
-            return;
-        }
-        case PROTO_MSG_STATUS: {
-            proto_status_report_t r{};
-            r.state = state_;
-            r.step_count = step_count_;
-            r.events_produced = event_index_;
-            r.uptime_ticks = ticks_;
-            respond(h, enc(r, proto_status_report_encode));
-            return;
-        }
-        case PROTO_MSG_CONFIG_GET: {
-            proto_config_resp_t r{};
-            {
-                std::lock_guard<std::mutex> lk(mutex_);
-                r.config = config_;
-            }
-            respond(h, enc(r, proto_config_resp_encode));
-            return;
-        }
-        case PROTO_MSG_CONFIG_SET: {
-            proto_config_t c{};
-            if (proto_config_decode(p, h.length, &c) != PROTO_OK)
-                return result(h, PROTO_ERR_LENGTH);
-            std::uint16_t off = 0;
-            if (proto_config_check(&c, &off) != PROTO_OK)
-                return result(h, PROTO_ERR_CONFIG, off);
-            {
-                std::lock_guard<std::mutex> lk(mutex_);
-                config_ = c;
-            }
-            return result(h, PROTO_OK);
-        }
-        case PROTO_MSG_SEQ_BEGIN: {
-            proto_seq_begin_t b{};
-            if (proto_seq_begin_decode(p, h.length, &b) != PROTO_OK)
-                return result(h, PROTO_ERR_LENGTH);
-            if (b.step_count == 0)
-                return result(h, PROTO_ERR_SEQ_EMPTY);
-            if (b.mode != PROTO_MODE_MASTER)
-                return result(h, PROTO_ERR_MODE);
-            step_count_ = b.step_count;
-            loops_ = b.loop_count ? b.loop_count : 1;
-            steps_.clear();
-            state_ = PROTO_STATE_IDLE;
-            return result(h, PROTO_OK);
-        }
-        case PROTO_MSG_SEQ_CHUNK: {
-            proto_seq_chunk_t c{};
-            if (proto_seq_chunk_decode(p, h.length, &c) != PROTO_OK)
-                return result(h, PROTO_ERR_LENGTH);
-            if (c.first_step != steps_.size() || steps_.size() + c.count > step_count_)
-                return result(h, PROTO_ERR_SEQ_CHUNK, static_cast<std::uint16_t>(steps_.size()));
-            for (std::uint16_t i = 0; i < c.count; i++) {
-                proto_step_t s;
-                proto_chunk_step(&c, i, &s);
-                steps_.push_back(s);
-            }
-            return result(h, PROTO_OK);
-        }
-        case PROTO_MSG_SEQ_COMMIT: {
-            proto_seq_commit_t c{};
-            if (proto_seq_commit_decode(p, h.length, &c) != PROTO_OK)
-                return result(h, PROTO_ERR_LENGTH);
-            if (steps_.size() != step_count_)
-                return result(h, PROTO_ERR_SEQ_INCOMPLETE,
-                              static_cast<std::uint16_t>(steps_.size()));
-            std::uint32_t crc = proto_crc32c_init();
-            for (const auto &s : steps_)
-                crc = proto_steps_crc_update(crc, &s);
-            if (proto_crc32c_final(crc) != c.steps_crc)
-                return result(h, PROTO_ERR_SEQ_CRC);
-            for (std::size_t i = 0; i < steps_.size(); i++) {
-                const auto &s = steps_[i];
-                if ((s.flags & PROTO_STEP_CAMERA) && (s.exposure_us < config_.min_exposure_us ||
-                                                      s.exposure_us > config_.max_exposure_us))
-                    return result(h, PROTO_ERR_EXPOSURE, static_cast<std::uint16_t>(i));
-                if (s.pattern >= config_.pattern_count)
-                    return result(h, PROTO_ERR_PATTERN, static_cast<std::uint16_t>(i));
-            }
-            {
-                std::lock_guard<std::mutex> lk(mutex_);
-                committed_ = steps_;
-            }
-            state_ = PROTO_STATE_ARMED;
-            return result(h, PROTO_OK);
-        }
-        case PROTO_MSG_START:
-            if (state_ != PROTO_STATE_ARMED)
-                return result(h, PROTO_ERR_NOT_READY);
-            state_ = PROTO_STATE_RUNNING;
-            result(h, PROTO_OK);
-            run_sequence();
-            return;
-        case PROTO_MSG_STOP:
-            if (state_ == PROTO_STATE_RUNNING)
-                state_ = PROTO_STATE_ARMED;
-            return result(h, PROTO_OK);
-        default: {
-            proto_error_t er{PROTO_ERR_UNKNOWN_TYPE, 0, h.seq, h.type};
-            send(PROTO_MSG_ERROR, unsolicited_seq_++, PROTO_FLAG_UNSOLICITED,
-                 enc(er, proto_error_encode), false);
-            return;
-        }
+#define X_REQUEST(name, code, layout, size, elem, max_elems, response, retry)                      \
+    case PROTO_MSG_##name:                                                                         \
+        return on_##name(h, p);
+        PROTO_REQUESTS(X_REQUEST)
+#undef X_REQUEST
+        default:
+            return unknown_type(h);
     }
+}
+
+void FakeDevice::unknown_type(const proto_header_t &h) {
+    proto_error_t er{PROTO_ERR_UNKNOWN_TYPE, 0, h.seq, h.type};
+    send(PROTO_MSG_ERROR, unsolicited_seq_++, PROTO_FLAG_UNSOLICITED, enc(er, proto_error_encode),
+         false);
+}
+
+// One handler per request of the list (PROTO_REQUESTS).
+void FakeDevice::on_HELLO(const proto_header_t &h, const std::uint8_t *) {
+    proto_info_t i = info;
+    i.result = {PROTO_OK, 0};
+    respond(h, enc(i, proto_info_encode));
+}
+
+void FakeDevice::on_PING(const proto_header_t &h, const std::uint8_t *p) {
+    proto_ping_t pi{};
+    if (proto_ping_decode(p, h.length, &pi) != PROTO_OK)
+        return result(h, PROTO_ERR_LENGTH);
+    proto_pong_t po{};
+    po.token = pi.token;
+    po.device_ticks = ticks_;
+    respond(h, enc(po, proto_pong_encode));
+}
+
+void FakeDevice::on_STATUS(const proto_header_t &h, const std::uint8_t *) {
+    proto_status_report_t r{};
+    r.state = state_;
+    r.step_count = step_count_;
+    r.events_produced = event_index_;
+    r.uptime_ticks = ticks_;
+    respond(h, enc(r, proto_status_report_encode));
+}
+
+void FakeDevice::on_CONFIG_GET(const proto_header_t &h, const std::uint8_t *) {
+    proto_config_resp_t r{};
+    {
+        std::lock_guard<std::mutex> lk(mutex_);
+        r.config = config_;
+    }
+    respond(h, enc(r, proto_config_resp_encode));
+}
+
+void FakeDevice::on_CONFIG_SET(const proto_header_t &h, const std::uint8_t *p) {
+    proto_config_t c{};
+    if (proto_config_decode(p, h.length, &c) != PROTO_OK)
+        return result(h, PROTO_ERR_LENGTH);
+    std::uint16_t off = 0;
+    if (proto_config_check(&c, &off) != PROTO_OK)
+        return result(h, PROTO_ERR_CONFIG, off);
+    {
+        std::lock_guard<std::mutex> lk(mutex_);
+        config_ = c;
+    }
+    return result(h, PROTO_OK);
+}
+
+void FakeDevice::on_SEQ_BEGIN(const proto_header_t &h, const std::uint8_t *p) {
+    proto_seq_begin_t b{};
+    if (proto_seq_begin_decode(p, h.length, &b) != PROTO_OK)
+        return result(h, PROTO_ERR_LENGTH);
+    if (b.step_count == 0)
+        return result(h, PROTO_ERR_SEQ_EMPTY);
+    if (b.mode != PROTO_MODE_MASTER)
+        return result(h, PROTO_ERR_MODE);
+    step_count_ = b.step_count;
+    loops_ = b.loop_count ? b.loop_count : 1;
+    steps_.clear();
+    state_ = PROTO_STATE_IDLE;
+    return result(h, PROTO_OK);
+}
+
+void FakeDevice::on_SEQ_CHUNK(const proto_header_t &h, const std::uint8_t *p) {
+    proto_seq_chunk_t c{};
+    if (proto_seq_chunk_decode(p, h.length, &c) != PROTO_OK)
+        return result(h, PROTO_ERR_LENGTH);
+    if (c.first_step != steps_.size() || steps_.size() + c.count > step_count_)
+        return result(h, PROTO_ERR_SEQ_CHUNK, static_cast<std::uint16_t>(steps_.size()));
+    for (std::uint16_t i = 0; i < c.count; i++) {
+        proto_step_t s;
+        proto_chunk_step(&c, i, &s);
+        steps_.push_back(s);
+    }
+    return result(h, PROTO_OK);
+}
+
+void FakeDevice::on_SEQ_COMMIT(const proto_header_t &h, const std::uint8_t *p) {
+    proto_seq_commit_t c{};
+    if (proto_seq_commit_decode(p, h.length, &c) != PROTO_OK)
+        return result(h, PROTO_ERR_LENGTH);
+    if (steps_.size() != step_count_)
+        return result(h, PROTO_ERR_SEQ_INCOMPLETE, static_cast<std::uint16_t>(steps_.size()));
+    std::uint32_t crc = proto_crc32c_init();
+    for (const auto &s : steps_)
+        crc = proto_steps_crc_update(crc, &s);
+    if (proto_crc32c_final(crc) != c.steps_crc)
+        return result(h, PROTO_ERR_SEQ_CRC);
+    for (std::size_t i = 0; i < steps_.size(); i++) {
+        const auto &s = steps_[i];
+        if ((s.flags & PROTO_STEP_CAMERA) &&
+            (s.exposure_us < config_.min_exposure_us || s.exposure_us > config_.max_exposure_us))
+            return result(h, PROTO_ERR_EXPOSURE, static_cast<std::uint16_t>(i));
+        if (s.pattern >= config_.pattern_count)
+            return result(h, PROTO_ERR_PATTERN, static_cast<std::uint16_t>(i));
+    }
+    {
+        std::lock_guard<std::mutex> lk(mutex_);
+        committed_ = steps_;
+    }
+    state_ = PROTO_STATE_ARMED;
+    return result(h, PROTO_OK);
+}
+
+void FakeDevice::on_START(const proto_header_t &h, const std::uint8_t *) {
+    if (state_ != PROTO_STATE_ARMED)
+        return result(h, PROTO_ERR_NOT_READY);
+    state_ = PROTO_STATE_RUNNING;
+    result(h, PROTO_OK);
+    run_sequence();
+}
+
+void FakeDevice::on_STOP(const proto_header_t &h, const std::uint8_t *) {
+    if (state_ == PROTO_STATE_RUNNING)
+        state_ = PROTO_STATE_ARMED;
+    return result(h, PROTO_OK);
+}
+
+// The fake device has no boot loader: it answers as to a type it does not know.
+void FakeDevice::on_REBOOT_BOOT(const proto_header_t &h, const std::uint8_t *) {
+    unknown_type(h);
 }
 
 void FakeDevice::run() {

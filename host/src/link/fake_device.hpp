@@ -49,6 +49,11 @@ class FakeDevice {
   private:
     void run();
     void handle(const proto_header_t &h, const std::uint8_t *p);
+    void unknown_type(const proto_header_t &h);
+#define X_REQUEST(name, code, layout, size, elem, max_elems, response, retry)                      \
+    void on_##name(const proto_header_t &h, const std::uint8_t *p);
+    PROTO_REQUESTS(X_REQUEST)
+#undef X_REQUEST
     void respond(const proto_header_t &req, const std::vector<std::uint8_t> &payload);
     void result(const proto_header_t &req, std::uint16_t status, std::uint16_t detail = 0);
     void send(std::uint8_t type, std::uint16_t seq, std::uint8_t flags,
