@@ -64,7 +64,7 @@ extern "C" {
 #define PROTO_MESSAGES(X) PROTO_REQUESTS(X) PROTO_DEVICE_MESSAGES(X)
 
 typedef enum {
-#define PROTO_X_MSG_ENUM(name, code, layout, size, elem, max_elems, response, retry)                      \
+#define PROTO_X_MSG_ENUM(name, code, layout, size, elem, max_elems, response, retry)               \
     PROTO_MSG_##name = code,
     PROTO_MESSAGES(PROTO_X_MSG_ENUM)
 #undef PROTO_X_MSG_ENUM
@@ -95,7 +95,7 @@ typedef struct {
     proto_check_fn check;
 } proto_msg_info_t;
 
-#define PROTO_X_MSG_CHECK(name, code, layout, size, elem, max_elems, response, retry)                     \
+#define PROTO_X_MSG_CHECK(name, code, layout, size, elem, max_elems, response, retry)              \
     proto_status_t proto_check_##name(const uint8_t *p, size_t len, uint16_t *detail);
 PROTO_MESSAGES(PROTO_X_MSG_CHECK)
 #undef PROTO_X_MSG_CHECK
