@@ -6,9 +6,13 @@
 #include "host/programs.hpp"
 #include "scan/bench.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
+#include <set>
+#include <sstream>
 #include <thread>
 
 #include <csignal>
@@ -43,6 +47,44 @@ bool have_binaries() {
         return false;
     }
     return true;
+}
+
+// The commands of the protocol table in the daemon README (`{"cmd":"NAME"...}` rows).
+std::set<std::string> documented_commands() {
+    const fs::path readme = fs::path(__FILE__).parent_path() / "../../host/src/daemon/README.md";
+    std::ifstream in(readme);
+    if (!in)
+        fail_msg("cannot read %s", readme.c_str());
+    std::set<std::string> names;
+    const std::string key = "| `{\"cmd\":\"";
+    std::string line;
+    while (std::getline(in, line))
+        if (line.rfind(key, 0) == 0)
+            names.insert(line.substr(key.size(), line.find('"', key.size()) - key.size()));
+    return names;
+}
+
+// The unknown-command error names every command of the daemon's table, sorted, and exactly the
+// documented ones: "unknown command 'fly' (calib-finish, calib-pose, ...)".
+void check_announced_commands(const std::string &error) {
+    const size_t open = error.find('('), close = error.rfind(')');
+    assert_true(open != std::string::npos && close != std::string::npos && open < close);
+    std::vector<std::string> listed;
+    std::stringstream list(error.substr(open + 1, close - open - 1));
+    for (std::string name; std::getline(list, name, ',');)
+        listed.push_back(name.substr(name.find_first_not_of(' ')));
+    assert_true(std::is_sorted(listed.begin(), listed.end()));
+    const std::set<std::string> announced(listed.begin(), listed.end());
+    assert_int_equal(announced.size(), listed.size());
+    const std::set<std::string> documented = documented_commands();
+    assert_true(documented.size() >= 10);
+    for (const auto &n : documented)
+        if (!announced.count(n))
+            fail_msg("documented command '%s' is not in the daemon's table: %s", n.c_str(),
+                     error.c_str());
+    for (const auto &n : announced)
+        if (!documented.count(n))
+            fail_msg("command '%s' is not documented in host/src/daemon/README.md", n.c_str());
 }
 
 // fringed as a child process with its own socket, output folder and notify socket.
@@ -233,6 +275,7 @@ void test_scan_and_requests(void **) {
     assert_true(e["error"].get<std::string>().find("exposure_us") != std::string::npos);
     e = d.call({{"cmd", "fly"}});
     assert_true(e["error"].get<std::string>().find("unknown command") != std::string::npos);
+    check_announced_commands(e["error"].get<std::string>());
     int fd = connect_raw(d.sock);
     std::string junk = "{not json\n";
     assert_true(::send(fd, junk.data(), junk.size(), 0) > 0);

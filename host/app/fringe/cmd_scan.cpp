@@ -136,18 +136,7 @@ int run(int argc, char **argv) {
             local = true;
         } else if (a == "--config") {
             config_path = value();
-        } else if (a == "--controller") {
-            settings.emplace_back("controller", value());
-        } else if (a == "--camera") {
-            settings.emplace_back("camera", value());
-        } else if (a == "--calibration") {
-            settings.emplace_back("calibration", value());
-        } else if (a == "--set") {
-            std::string kv = value();
-            auto eq = kv.find('=');
-            if (eq == std::string::npos)
-                throw Error("--set " + kv + ": expected KEY=VALUE");
-            settings.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+        } else if (daemon::settings_option(a, value, settings)) {
         } else {
             throw Error("unknown option '" + a + "' (try fringe scan --help)");
         }
@@ -185,12 +174,7 @@ int run(int argc, char **argv) {
         daemon::load_config_file(cfg, config_path);
     for (const auto &[k, v] : settings)
         daemon::apply_setting(cfg, k, v, "command line");
-    if (!req.contains("method"))
-        req["method"] = cfg.method;
-    if (!req.contains("exposure_us"))
-        req["exposure_us"] = cfg.exposure_us;
-    if (!req.contains("max_retries"))
-        req["max_retries"] = cfg.max_retries;
+    daemon::apply_scan_defaults(req, cfg);
     scan::ScanRequest sr = scan::request_from_json(req);
     scan::Scanner scanner(cfg.scanner);
     scan::ScanEnv env = scanner.env();

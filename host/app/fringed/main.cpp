@@ -48,20 +48,9 @@ int main(int argc, char **argv) {
                 config_path = value();
             } else if (a == "--socket") {
                 overrides.emplace_back("socket", value());
-            } else if (a == "--controller") {
-                overrides.emplace_back("controller", value());
-            } else if (a == "--camera") {
-                overrides.emplace_back("camera", value());
-            } else if (a == "--calibration") {
-                overrides.emplace_back("calibration", value());
             } else if (a == "--output-dir") {
                 overrides.emplace_back("output_dir", value());
-            } else if (a == "--set") {
-                std::string kv = value();
-                auto eq = kv.find('=');
-                if (eq == std::string::npos)
-                    throw Error("--set " + kv + ": expected KEY=VALUE");
-                overrides.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+            } else if (daemon::settings_option(a, value, overrides)) {
             } else {
                 throw Error("unknown option '" + a + "' (try --help)");
             }

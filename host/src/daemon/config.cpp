@@ -225,4 +225,29 @@ std::map<std::string, std::string> describe(const DaemonConfig &c) {
             {"gpio", c.gpio}};
 }
 
+void apply_scan_defaults(nlohmann::json &req, const DaemonConfig &c) {
+    if (!req.contains("method"))
+        req["method"] = c.method;
+    if (!req.contains("exposure_us"))
+        req["exposure_us"] = c.exposure_us;
+    if (!req.contains("max_retries"))
+        req["max_retries"] = c.max_retries;
+}
+
+bool settings_option(const std::string &opt, const std::function<std::string()> &value,
+                     std::vector<std::pair<std::string, std::string>> &out) {
+    if (opt == "--controller" || opt == "--camera" || opt == "--calibration") {
+        out.emplace_back(opt.substr(2), value());
+    } else if (opt == "--set") {
+        const std::string kv = value();
+        const auto eq = kv.find('=');
+        if (eq == std::string::npos)
+            throw Error("--set " + kv + ": expected KEY=VALUE");
+        out.emplace_back(kv.substr(0, eq), kv.substr(eq + 1));
+    } else {
+        return false;
+    }
+    return true;
+}
+
 } // namespace fringe::daemon

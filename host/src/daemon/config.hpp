@@ -5,8 +5,13 @@
 
 #include "scan/scanner.hpp"
 
+#include <nlohmann/json.hpp>
+
+#include <functional>
 #include <map>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace fringe::daemon {
 
@@ -24,8 +29,17 @@ struct DaemonConfig {
 // Applies one key (file or --set); throws fringe::Error naming the key and `where`.
 void apply_setting(DaemonConfig &c, const std::string &key, const std::string &value,
                    const std::string &where);
+// The device options fringed and `fringe scan --local` share: --controller, --camera,
+// --calibration and --set KEY=VALUE become (key, value) in `out`. Returns false for any other
+// option; throws fringe::Error for --set without '='. `value` reads the option's argument.
+bool settings_option(const std::string &opt, const std::function<std::string()> &value,
+                     std::vector<std::pair<std::string, std::string>> &out);
 // Reads a config file; throws fringe::Error naming the file and line.
 void load_config_file(DaemonConfig &c, const std::string &path);
+// The one place of the scan defaults a request leaves out (the daemon's scan and calib-pose,
+// `fringe scan --local`): method, exposure_us and max_retries from the settings. Fields the
+// request has are kept.
+void apply_scan_defaults(nlohmann::json &req, const DaemonConfig &c);
 // The settings as key = value text (the effective configuration, for logs and `status`).
 std::map<std::string, std::string> describe(const DaemonConfig &c);
 

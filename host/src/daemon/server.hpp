@@ -1,11 +1,15 @@
-// The fringed control server: a UNIX stream socket (mode 0660, no network listener) speaking
-// JSON lines. One scan runs at a time in a worker thread; any number of clients may watch its
-// progress. Protocol and examples: host/src/daemon/README.md.
+// The fringed control server: the transport (daemon/transport.hpp) answering each request line
+// through the command table (daemon/command.hpp) with the daemon's state (daemon/daemon.hpp),
+// plus the systemd notifications and a clean stop. One job runs at a time in a worker thread; any
+// number of clients may watch its progress. Protocol and examples: host/src/daemon/README.md.
 #pragma once
 
 #include "daemon/config.hpp"
 
+#include <nlohmann/json.hpp>
+
 #include <atomic>
+#include <functional>
 #include <memory>
 #include <string>
 
