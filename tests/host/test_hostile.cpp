@@ -6,7 +6,9 @@
 //
 // A full disk is simulated with RLIMIT_FSIZE (`ulimit -f`, SIGXFSZ ignored, so a write past the
 // limit fails with EFBIG like ENOSPC), which needs no privileges; /dev/full is the failing device.
+#include "core/error.hpp"
 #include "geometry/calibration.hpp"
+#include "io/outputs.hpp"
 #include "host/programs.hpp"
 #include "scan/bench.hpp"
 
@@ -847,6 +849,19 @@ void rows_of_other_parts(void **) {
     assert_int_equal(run_cli_rows(rows), 0);
 }
 
+// A cloud small enough to sit in a stream buffer until the file is closed: the failure of the last
+// write must still reach the caller.
+void cloud_writer_checks_the_close(void **) {
+    cv::Mat points(2, 3, CV_32FC3, cv::Scalar(1, 2, 300));
+    bool thrown = false;
+    try {
+        fringe::io::write_ply("/dev/full", points, cv::Mat(), cv::Mat());
+    } catch (const fringe::Error &e) {
+        thrown = std::strstr(e.what(), "/dev/full") != nullptr;
+    }
+    assert_true(thrown);
+}
+
 } // namespace
 
 int main() {
@@ -854,6 +869,7 @@ int main() {
         cmocka_unit_test(cli_rows),
         cmocka_unit_test(daemon_rows),
         cmocka_unit_test(rows_of_other_parts),
+        cmocka_unit_test(cloud_writer_checks_the_close),
     };
     return cmocka_run_group_tests_name("hostile", tests, group_setup, group_teardown);
 }

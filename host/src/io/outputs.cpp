@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <sstream>
 
 namespace fringe::io {
 
@@ -25,17 +26,15 @@ size_t write_ply(const std::string &path, const cv::Mat &points, const cv::Mat &
             const auto &p = points.at<cv::Vec3f>(y, x);
             n += std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]);
         }
-    std::ofstream out(path, std::ios::binary);
-    if (!out)
-        throw Error(path + ": cannot create the point cloud file");
+    std::ostringstream out;
     out << "ply\nformat binary_little_endian 1.0\ncomment fringe structured-light scan, "
            "millimetres, camera frame\nelement vertex "
         << n
         << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\n"
            "property uchar green\nproperty uchar blue\nproperty float intensity\n"
            "property float quality\nend_header\n";
-    std::vector<char> buf;
-    buf.reserve(n * 23);
+    std::string buf = out.str();
+    buf.reserve(buf.size() + n * 23);
     auto put_f = [&](float v) {
         char b[4];
         std::memcpy(b, &v, 4); // little-endian hosts only (x86, ARM Linux)
@@ -59,9 +58,7 @@ size_t write_ply(const std::string &path, const cv::Mat &points, const cv::Mat &
             put_f(in);
             put_f(q);
         }
-    out.write(buf.data(), static_cast<std::streamsize>(buf.size()));
-    if (!out)
-        throw Error(path + ": write failed");
+    write_file(path, buf); // checked to the close, renamed into place
     return n;
 }
 
