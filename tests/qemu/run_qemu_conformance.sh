@@ -6,15 +6,16 @@
 # on the same QEMU (so the board has already survived a host that went away), and then
 #   3. fw_conformance again on QEMU_BOOTS - 1 fresh boots (default 3 boots in all): the first run
 #      after a boot (cold translation caches, the first alarm, the first steps) must be as exact
-#      as any later one, with no OVERRUN and no LATE step.
+#      as any later one, with no OVERRUN; LATE steps are counted and printed.
 # Each step has a hard time limit. QEMU never outlives this script: it is killed on every exit
 # path (TERM, then KILL). Exit status 0 only when every step passed.
 #
 # Virtual time: QEMU_ICOUNT (default "-icount shift=auto") ties the emulated clock to executed
-# instructions, so the emulated timer is as steady as the board's and a host that deschedules
-# QEMU (a loaded CI machine) does not show up as late steps; fw_conformance then requires 0
-# LATE. QEMU_ICOUNT= (empty) runs on the host clock instead, where LATE steps are reported, not
-# failed (the host's scheduler is not the firmware's to fix); OVERRUN fails either way.
+# instructions, so the emulated timer is steadier than the host clock. "shift=auto" still follows
+# the host's speed, so a 2-core CI machine that deschedules QEMU can show a few LATE steps in
+# one boot of three (seen: 9 of 64): LATE is reported, not failed, with either clock
+# (QEMU_LATE_STRICT=1 requires 0 LATE, for a quiet machine); OVERRUN fails always. The core's
+# own timing of the first steps is checked deterministically in tests/firmware/test_core_run.c.
 set -u
 BUILD=${BUILD:-build}
 elf=$BUILD/firmware/qemu/fringe-trigger.elf
@@ -23,8 +24,8 @@ conformance=${FW_CONFORMANCE:-$BUILD/tests/firmware/fw_conformance}
 step_limit=${QEMU_STEP_TIMEOUT:-180}
 boots=${QEMU_BOOTS:-3}
 icount=${QEMU_ICOUNT--icount shift=auto}
-timing_opt=()
-[ -z "$icount" ] && timing_opt=(--late-allowed)
+timing_opt=(--late-allowed)
+[ "${QEMU_LATE_STRICT:-0}" = 1 ] && timing_opt=()
 
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/fringe-qemu.XXXXXX")
 sock=$tmp/usart1.sock
