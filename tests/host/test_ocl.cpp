@@ -188,9 +188,10 @@ void psp_kernel_every_algorithm(void **) {
     }
 }
 
-// The mixed-pixel pass: the kernel's reasons and coordinates equal the reference's exactly, on
-// sizes whose rows are whole vectors, end in a partial one, or are a single (partial) vector,
-// with one or two coordinate images and with the test off.
+// The mixed-pixel pass (contrast B / A against the 3x3 neighbourhood, A floored): the kernel's
+// reasons and coordinates equal the reference's exactly, on sizes whose rows are whole vectors,
+// end in a partial one, or are a single (partial) vector, with one or two coordinate images,
+// means below the floor, and with the test off.
 void mixed_pixels_kernel_matches_reference(void **) {
     ocl::Runtime *rt = runtime();
     if (!rt)
@@ -201,8 +202,10 @@ void mixed_pixels_kernel_matches_reference(void **) {
     for (const cv::Size sz : sizes)
         for (const float ratio : {0.5f, 0.0f})
             for (const bool two_axes : {false, true}) {
-                cv::Mat mod(sz, CV_32F), reason(sz, CV_8U), cx(sz, CV_32F), cy;
+                cv::Mat mod(sz, CV_32F), mean(sz, CV_32F), reason(sz, CV_8U), cx(sz, CV_32F), cy;
                 rng.fill(mod, cv::RNG::UNIFORM, 0.0, 100.0);
+                rng.fill(mean, cv::RNG::UNIFORM, 0.0, 120.0); // some below the floor
+                const float a_floor = 3.8f;
                 rng.fill(cx, cv::RNG::UNIFORM, 0.0, 1280.0);
                 for (int y = 0; y < sz.height; ++y)
                     for (int x = 0; x < sz.width; ++x)
@@ -214,8 +217,8 @@ void mixed_pixels_kernel_matches_reference(void **) {
                 }
                 cv::Mat r1 = reason.clone(), x1 = cx.clone(), y1 = cy.clone();
                 cv::Mat r2 = reason.clone(), x2 = cx.clone(), y2 = cy.clone();
-                decode::mixed_pixels_reference(mod, ratio, r1, x1, y1);
-                ocl::mixed_pixels(*rt, mod, ratio, r2, x2, y2);
+                decode::mixed_pixels_reference(mod, mean, ratio, a_floor, r1, x1, y1);
+                ocl::mixed_pixels(*rt, mod, mean, ratio, a_floor, r2, x2, y2);
                 assert_int_equal(cv::countNonZero(r1 != r2), 0);
                 for (int y = 0; y < sz.height; ++y)
                     for (int x = 0; x < sz.width; ++x) {

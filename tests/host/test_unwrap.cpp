@@ -53,7 +53,7 @@ double cycle_distance(double v) {
 int check_consistent(const PatternSet &s, const io::FrameStack &st, int bad, int shift, int x0,
                      int x1, const char *what) {
     decode::DecodeParams p;
-    p.edge_modulation_ratio = 0; // the synthetic corruption is not an optical edge
+    p.edge_contrast_ratio = 0; // the synthetic corruption is not an optical edge
     const auto r = decode::decode(s, st, p, decode::Device::CpuRef);
     int rejected = 0;
     for (int y = 0; y < H; ++y)
@@ -172,7 +172,7 @@ void noise_does_not_break_correct_orders(void **) {
         g.convertTo(f, CV_16U);
     }
     decode::DecodeParams p;
-    p.edge_modulation_ratio = 0;
+    p.edge_contrast_ratio = 0;
     const auto r = decode::decode(s, st, p, decode::Device::CpuRef);
     int valid = 0;
     for (int y = 0; y < H; ++y)

@@ -143,7 +143,9 @@ const char *reason_name(std::uint8_t r) {
                                   "no_anchor",
                                   "triangulation",
                                   "depth_outlier",
-                                  "mixed_pixel"};
+                                  "mixed_pixel",
+                                  "ray_gap",
+                                  "isolated"};
     return r < kReasonCount ? names[r] : "unknown";
 }
 
@@ -425,14 +427,31 @@ void gray_psp_reference(const PatternSet &set, Axis axis, const io::FrameStack &
         }
 }
 
-void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const DecodeParams &p) {
+double coordinate_unit(const PatternSet &set, const DecodeParams &p) {
+    if (set.method == patterns::Method::Gray) {
+        int unit = 1;
+        for (const auto &g : set.gray)
+            unit = std::max(unit, g.unit);
+        return unit;
+    }
+    double finest = set.method == patterns::Method::Ftp ? set.carrier_period : 0.0;
+    for (const auto &l : set.levels)
+        finest = finest > 0 ? std::min(finest, l.period) : l.period;
+    if (!(finest > 0))
+        throw Error("coordinate_unit: the pattern set has no phase level");
+    return p.phase_unit * finest;
+}
+
+void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm) {
+    CV_Assert(points.type() == CV_32FC3 && limit_mm.type() == CV_32F &&
+              limit_mm.size() == points.size() && reason.size() == points.size());
     const cv::Mat src = points.clone();
-    const float lim = static_cast<float>(p.outlier_mm);
     for (int y = 0; y < src.rows; ++y)
         for (int x = 0; x < src.cols; ++x) {
             const cv::Vec3f c = src.at<cv::Vec3f>(y, x);
             if (!std::isfinite(c[2]))
                 continue;
+            const float lim = limit_mm.at<float>(y, x);
             int neighbours = 0, close = 0;
             for (int dy = -1; dy <= 1; ++dy)
                 for (int dx = -1; dx <= 1; ++dx) {
@@ -445,14 +464,67 @@ void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const DecodeParams 
                     ++neighbours;
                     close += std::fabs(n[2] - c[2]) <= lim;
                 }
-            // Alone, or one of an isolated pair (two mixed pixels side by side at a depth edge
-            // agree with each other and with nothing else): with three or more valid
-            // neighbours, a point needs two within the limit.
+            // One of an isolated pair (two mixed pixels side by side at a depth edge agree with
+            // each other and with nothing else): with three or more valid neighbours, a point
+            // needs two within the limit. Lone points are reject_isolated()'s.
             if (neighbours > 0 && close < (neighbours >= 3 ? 2 : 1)) {
                 points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
                 reason.at<unsigned char>(y, x) = kDepthOutlier;
             }
         }
+}
+
+size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm,
+                       int speckle_size) {
+    CV_Assert(points.type() == CV_32FC3 && limit_mm.type() == CV_32F &&
+              limit_mm.size() == points.size() && reason.size() == points.size());
+    const int w = points.cols, h = points.rows;
+    const size_t n = static_cast<size_t>(w) * static_cast<size_t>(h);
+    auto z = [&](size_t i) { return points.at<cv::Vec3f>(static_cast<int>(i / w),
+                                                         static_cast<int>(i % w))[2]; };
+    auto lim = [&](size_t i) {
+        return limit_mm.at<float>(static_cast<int>(i / w), static_cast<int>(i % w));
+    };
+    // Regions grown breadth-first; label 0: not yet visited.
+    std::vector<int> label(n, 0);
+    std::vector<size_t> queue;
+    queue.reserve(1024);
+    size_t rejected = 0;
+    int next = 0;
+    for (size_t seed = 0; seed < n; ++seed) {
+        if (label[seed] || !std::isfinite(z(seed)))
+            continue;
+        label[seed] = ++next;
+        queue.assign(1, seed);
+        for (size_t q = 0; q < queue.size(); ++q) {
+            const size_t i = queue[q];
+            const int x = static_cast<int>(i % w), y = static_cast<int>(i / w);
+            const float zi = z(i), li = lim(i);
+            for (int dy = -1; dy <= 1; ++dy)
+                for (int dx = -1; dx <= 1; ++dx) {
+                    const int xx = x + dx, yy = y + dy;
+                    if ((!dx && !dy) || xx < 0 || yy < 0 || xx >= w || yy >= h)
+                        continue;
+                    const size_t j = static_cast<size_t>(yy) * w + static_cast<size_t>(xx);
+                    if (label[j])
+                        continue;
+                    const float zj = z(j);
+                    if (!std::isfinite(zj) || !(std::fabs(zj - zi) <= std::max(li, lim(j))))
+                        continue;
+                    label[j] = next;
+                    queue.push_back(j);
+                }
+        }
+        if (queue.size() >= static_cast<size_t>(std::max(speckle_size, 2)))
+            continue;
+        for (size_t i : queue) {
+            const int x = static_cast<int>(i % w), y = static_cast<int>(i / w);
+            points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
+            reason.at<unsigned char>(y, x) = kIsolated;
+        }
+        rejected += queue.size();
+    }
+    return rejected;
 }
 
 } // namespace fringe::decode

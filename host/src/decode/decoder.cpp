@@ -7,6 +7,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
+
 #include <cmath>
 #include <limits>
 
@@ -125,34 +127,60 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
             first = false;
         }
     }
-    // Mixed pixels: a pixel partly in shadow or across a depth edge keeps the phase of its lit
-    // part (or a blend of two surfaces) but loses modulation against its neighbours. Then the
-    // coordinates of pixels another axis (or this test) rejected are dropped.
-    const float ratio = res.modulation.empty() ? 0.0f : static_cast<float>(p.edge_modulation_ratio);
-    cv::Mat mod = res.modulation;
-    if (mod.empty())
+    // Mixed pixels: a pixel across a depth edge blends the phases of two surfaces, which lowers
+    // its fringe contrast B / A against its neighbours (an albedo edge scales B and A alike).
+    // Then the coordinates of pixels another axis (or this test) rejected are dropped.
+    const float ratio = res.modulation.empty() || res.intensity.empty()
+                            ? 0.0f
+                            : static_cast<float>(p.edge_contrast_ratio);
+    cv::Mat mod = res.modulation, mean = res.intensity;
+    if (ratio <= 0) {
         mod = cv::Mat::zeros(sz, CV_32F);
+        mean = mod;
+    }
+    // A' floor: half the shadow level (a lit pixel has A + B above the shadow level).
+    const float a_floor =
+        std::max(0.5f * static_cast<float>(p.shadow_level * frames.full_scale()), 1e-3f);
     if (rt)
-        ocl::mixed_pixels(*rt, mod, ratio, res.reason, res.proj_x, res.proj_y);
+        ocl::mixed_pixels(*rt, mod, mean, ratio, a_floor, res.reason, res.proj_x, res.proj_y);
     else
-        mixed_pixels_reference(mod, ratio, res.reason, res.proj_x, res.proj_y);
+        mixed_pixels_reference(mod, mean, ratio, a_floor, res.reason, res.proj_x, res.proj_y);
     return res;
 }
 
-void mixed_pixels_reference(const cv::Mat &modulation, float ratio, cv::Mat &reason,
-                            cv::Mat &proj_x, cv::Mat &proj_y) {
+void mixed_pixels_reference(const cv::Mat &modulation, const cv::Mat &mean, float ratio,
+                            float a_floor, cv::Mat &reason, cv::Mat &proj_x, cv::Mat &proj_y) {
     const cv::Size sz = reason.size();
     if (ratio > 0) {
-        cv::Mat peak;
-        core::create_aligned(peak, sz, CV_32F); // recycled: no fresh pages to fault in
-        cv::dilate(modulation, peak, cv::Mat::ones(3, 3, CV_8U));
-        for (int y = 0; y < sz.height; ++y) {
+        CV_Assert(modulation.type() == CV_32F && mean.type() == CV_32F &&
+                  modulation.size() == sz && mean.size() == sz);
+        const int w = sz.width, h = sz.height;
+        for (int y = 0; y < h; ++y) {
             auto *r = reason.ptr<unsigned char>(y);
-            const auto *m = modulation.ptr<float>(y);
-            const auto *pk = peak.ptr<float>(y);
-            for (int x = 0; x < sz.width; ++x)
-                if (r[x] == kValid && m[x] < ratio * pk[x])
+            const float *mrow[3], *arow[3];
+            for (int k = 0; k < 3; ++k) {
+                const int yy = std::min(std::max(y + k - 1, 0), h - 1);
+                mrow[k] = modulation.ptr<float>(yy);
+                arow[k] = mean.ptr<float>(yy);
+            }
+            for (int x = 0; x < w; ++x) {
+                if (r[x] != kValid)
+                    continue;
+                const float m = mrow[1][x], a = std::fmax(arow[1][x], a_floor);
+                const float ra = ratio * a, rm = ratio * m;
+                bool blended = false, unlit = false;
+                float peak = m;
+                for (int k = 0; k < 3; ++k)
+                    for (int dx = -1; dx <= 1; ++dx) {
+                        const int xx = std::min(std::max(x + dx, 0), w - 1);
+                        const float an = std::fmax(arow[k][xx], a_floor), bn = mrow[k][xx];
+                        blended = blended || m * an < ra * bn; // contrast below a neighbour's
+                        unlit = unlit || bn * a < rm * an;     // a neighbour's below this one's
+                        peak = std::fmax(peak, bn);
+                    }
+                if (blended || (unlit && m < ratio * peak))
                     r[x] = kMixedPixel;
+            }
         }
     }
     const float nan = std::numeric_limits<float>::quiet_NaN();

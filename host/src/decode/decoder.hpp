@@ -26,9 +26,13 @@ enum Reason : std::uint8_t {
     kNoAnchor = 7,           // FTP: region without an absolute phase reference
     kTriangulation = 8,      // no point in front of both devices
     kDepthOutlier = 9,       // depth far from all its neighbours (mixed pixel at an edge)
-    kMixedPixel = 10,        // modulation well below a neighbour's: the pixel straddles a shadow
-                             // or depth edge, so its phase mixes two surfaces
-    kReasonCount = 11
+    kMixedPixel = 10,        // fringe contrast B / A well below a neighbour's: the pixel
+                             // straddles a depth edge, so its phase mixes two surfaces
+    kRayGap = 11,            // both axes coded: the decoded (column, row) lies off the epipolar
+                             // line of the pixel (the two codes do not meet on its camera ray)
+    kIsolated = 12,          // no support: no valid 8-neighbour, or a speckle region smaller
+                             // than DecodeParams::speckle_size whose depth joins nothing around
+    kReasonCount = 13
 };
 const char *reason_name(std::uint8_t r);
 
@@ -49,11 +53,32 @@ struct DecodeParams {
                                         // reject the pixel (radians)
     int ftp_direction = 1;              // +1 when the projector column grows with the camera column
                                         // (decode() sets it from the calibration), else -1
-    double edge_modulation_ratio = 0.5; // B below this x the largest B of the 3x3 neighbourhood:
-                                        // mixed pixel
-    double outlier_mm = 1.0;            // depth filter: see reject_depth_outliers()
-                                        // (and neighbours exist) rejects the point
+    double edge_contrast_ratio = 0.5; // contrast B / A below this x the largest contrast of the
+                                      // 3x3 neighbourhood: mixed pixel (mixed_pixels_reference)
+    // Depth thresholds scale with the depth of one coordinate unit at each pixel:
+    //   step_mm = |dz/dc| x unit, |dz/dc| from the triangulation (mm per projector pixel along
+    //   the coded coordinate, or along the epipolar line with both axes), unit = one Gray code
+    //   step (GrayBlock::unit) for gray, phase_unit x the finest period for the phase methods.
+    double phase_unit = 1.0 / 16;  // phase methods: one coordinate unit, fraction of the finest
+                                   // period (1 px for the default 16 px period)
+    double outlier_steps = 2.0;    // depth filter: a jump above this x step_mm separates
+                                   // neighbours (reject_depth_outliers, the speckle regions)
+    int speckle_size = 20;         // regions of fewer valid pixels, joined to nothing around
+                                   // them, are rejected (kIsolated); lone points always are
+    double ray_gap_units = 2.0;    // both axes: a point further than this x unit (projector
+                                   // pixels) from its epipolar line is rejected (kRayGap)
+    double ray_gap_fit_units = 1.0; // both axes: a median gap above this x unit (and 0.5 px)
+                                    // means the calibration does not fit the frames: the
+                                    // decode fails
+    double min_axis_disparity = 0.1;  // one axis coded: refuse when the coordinate carries less
+                                      // than this fraction of the disparity (cosine of its angle
+                                      // to the epipolar line at the image centre)
+    double warn_axis_disparity = 0.5; // ... and warn below this fraction
 };
+
+// One coordinate unit of the set, projector pixels: the Gray step (the largest block unit) for
+// gray; phase_unit x the finest period (or the FTP carrier period) for the phase methods.
+double coordinate_unit(const patterns::PatternSet &set, const DecodeParams &params);
 
 struct DecodeResult {
     cv::Mat proj_x, proj_y; // CV_32F projector coordinates, NaN where invalid (empty if the
@@ -107,16 +132,30 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
                 const DecodeParams &params, cv::Mat &coord, cv::Mat &modulation, cv::Mat &phase,
                 cv::Mat &mean, cv::Mat &reason);
 
-// The last per-pixel pass of decode(): a valid pixel whose modulation is below `ratio` (> 0;
-// 0 or less: no test) times the largest modulation of its 3x3 neighbourhood (the pixels inside
-// the image) becomes kMixedPixel; then every pixel not valid gets NaN in each non-empty
-// coordinate image. modulation and coordinates CV_32F, reason CV_8U, all of one size.
-void mixed_pixels_reference(const cv::Mat &modulation, float ratio, cv::Mat &reason,
-                            cv::Mat &proj_x, cv::Mat &proj_y);
+// The last per-pixel pass of decode(), on the fringe contrast c = B / A' (A' = max(A, a_floor),
+// a_floor > 0 keeps unlit pixels from dividing by nothing). A valid pixel becomes kMixedPixel
+//  - when its contrast is below `ratio` times that of a pixel of its 3x3 neighbourhood (the
+//    pixels inside the image): it blends the phases of two surfaces, which lowers B but not A;
+//  - or when a neighbour's contrast is below `ratio` times its own (that neighbour lies in a
+//    projector shadow) while its B is below `ratio` times the largest B of the neighbourhood:
+//    part of the pixel is in shadow, so its phase is that of the lit part only.
+// The albedo cancels in B / A and a printed edge has lit pixels on both sides, so neither rule
+// fires there. Contrasts are compared as products (B A'_n < ratio A' B_n), no division.
+// `ratio` 0 or less: no test. Then every pixel not valid gets NaN in each non-empty coordinate
+// image. modulation, mean and coordinates CV_32F, reason CV_8U, all of one size.
+void mixed_pixels_reference(const cv::Mat &modulation, const cv::Mat &mean, float ratio,
+                            float a_floor, cv::Mat &reason, cv::Mat &proj_x, cv::Mat &proj_y);
 
-// Rejects points further than params.outlier_mm from all of their valid 8-neighbours, or (with
-// three or more valid neighbours) from all but one of them, so that isolated pairs go too; sets
-// reason kDepthOutlier and NaN in `points` (CV_32FC3).
-void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const DecodeParams &params);
+// Rejects points whose depth jumps by more than `limit_mm` (CV_32F per pixel, the centre
+// pixel's limit is used) to all of their valid 8-neighbours, or (with three or more valid
+// neighbours) to all but one of them, so that isolated pairs go too; sets reason kDepthOutlier
+// and NaN in `points` (CV_32FC3).
+void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm);
+// Rejects points without support (kIsolated, NaN in `points`): the regions of valid points
+// connected through 8-neighbours whose depths differ by at most the larger of their two
+// `limit_mm` values, when smaller than `speckle_size` pixels; a lone point (no valid
+// 8-neighbour) always goes. Returns the number rejected.
+size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm,
+                       int speckle_size);
 
 } // namespace fringe::decode

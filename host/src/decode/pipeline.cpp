@@ -7,8 +7,11 @@
 
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
+#include <vector>
 
 namespace fringe::decode {
 
@@ -27,8 +30,49 @@ int column_direction(const geometry::Calibration &c) {
 }
 } // namespace
 
+namespace {
+// Refuses (or warns about) a single coded axis that runs nearly along the epipolar lines: its
+// coordinate hardly changes with depth, so every decoding error becomes a huge depth error.
+void check_coded_axis(const patterns::PatternSet &set, const geometry::Calibration &calib,
+                      const DecodeParams &p, Reconstruction &r) {
+    const geometry::AxisSensitivity a = geometry::axis_sensitivity(calib);
+    if (set.axes == "xy") {
+        r.axis_disparity = 1.0;
+        r.axis_mm_per_px = 1.0 / std::hypot(a.rate_x, a.rate_y);
+        return;
+    }
+    const bool y = set.axes == "y";
+    r.axis_disparity = a.fraction(y);
+    r.axis_mm_per_px = a.mm_per_pixel(y);
+    const char *axis = y ? "y" : "x", *other = y ? "x" : "y";
+    char what[400];
+    std::snprintf(what, sizeof what,
+                  "the coded axis %s (projector %s) carries %.1f%% of the disparity of this "
+                  "calibration (%.3g mm of depth per projector pixel at the image centre, "
+                  "%.3g mm for axis %s, at %.0f mm)",
+                  axis, y ? "rows" : "columns", 100.0 * r.axis_disparity, r.axis_mm_per_px,
+                  a.mm_per_pixel(!y), other, a.depth_mm);
+    if (r.axis_disparity < p.min_axis_disparity)
+        throw Error(std::string(what) + ": it runs along the epipolar lines and gives no depth; "
+                    "code axis " + other + " (fringe patterns --axes " + other + " or xy)");
+    if (r.axis_disparity < p.warn_axis_disparity)
+        r.warnings.push_back(std::string(what) + ": depth noise is " +
+                             std::to_string(static_cast<int>(std::lround(1.0 / r.axis_disparity))) +
+                             "x that of the best direction; axis " + other + " (or xy) is better");
+}
+
+double percentile(std::vector<float> &v, double q) {
+    if (v.empty())
+        return NAN;
+    const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
+    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+    return v[k];
+}
+} // namespace
+
 Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack &frames,
-                           const geometry::Calibration &calib, Device device, DecodeParams params) {
+                           const geometry::Calibration &calib, Device device, DecodeParams params,
+                           bool allow_misfit) {
     if (set.width != calib.projector.width || set.height != calib.projector.height)
         throw Error("pattern set is for a " + std::to_string(set.width) + "x" +
                     std::to_string(set.height) + " projector but the calibration has " +
@@ -41,6 +85,8 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
                     std::to_string(calib.camera.height));
     params.ftp_direction = column_direction(calib);
     Reconstruction r;
+    check_coded_axis(set, calib, params, r);
+    r.unit_px = coordinate_unit(set, params);
     core::Stopwatch sw;
     r.decoded = decode(set, frames, params, device, &r.device);
     r.times.add("decode", sw.elapsed_ms());
@@ -48,21 +94,77 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
     geometry::Triangulator tri(calib);
     r.times.add("triangulator_setup", sw.elapsed_ms());
     sw.reset();
-    r.points = tri.triangulate(r.decoded.proj_x, r.decoded.proj_y);
+    cv::Mat gap;
+    r.points = tri.triangulate(r.decoded.proj_x, r.decoded.proj_y, &gap);
     auto &reason = r.decoded.reason;
+    const bool both = !gap.empty();
+    std::vector<float> gaps;
+    if (both)
+        gaps.reserve(static_cast<size_t>(reason.total()));
+    const float gap_limit = static_cast<float>(params.ray_gap_units * r.unit_px);
     for (int y = 0; y < reason.rows; ++y)
         for (int x = 0; x < reason.cols; ++x) {
             auto &pt = r.points.at<cv::Vec3f>(y, x);
-            if (reason.at<unsigned char>(y, x) != kValid) {
+            auto &why = reason.at<unsigned char>(y, x);
+            if (why != kValid) {
                 pt = cv::Vec3f(NAN, NAN, NAN);
-            } else if (!std::isfinite(pt[2])) {
-                reason.at<unsigned char>(y, x) = kTriangulation;
+                continue;
             }
+            if (both) {
+                const float g = gap.at<float>(y, x);
+                if (std::isfinite(g))
+                    gaps.push_back(g);
+                if (!(g <= gap_limit)) {
+                    pt = cv::Vec3f(NAN, NAN, NAN);
+                    why = kRayGap;
+                    continue;
+                }
+            }
+            if (!std::isfinite(pt[2]))
+                why = kTriangulation;
         }
-    reject_depth_outliers(r.points, reason, params);
+    if (both) {
+        r.ray_gap_median = percentile(gaps, 0.5);
+        r.ray_gap_p95 = percentile(gaps, 0.95);
+        r.ray_gap_fit_limit = std::max(0.5, params.ray_gap_fit_units * r.unit_px);
+        if (r.ray_gap_median > r.ray_gap_fit_limit) {
+            char msg[400];
+            std::snprintf(msg, sizeof msg,
+                          "the calibration does not fit the frames: the decoded projector points "
+                          "lie a median %.2f px (95%%: %.2f px) off their epipolar lines, the "
+                          "limit is %.2f px (wrong calibration file, or the rig moved since)",
+                          r.ray_gap_median, r.ray_gap_p95, r.ray_gap_fit_limit);
+            r.fit_error = msg;
+            if (!allow_misfit)
+                throw Error(r.fit_error);
+        }
+    }
+    // Depth thresholds: outlier_steps x the depth of one coordinate unit at each point.
+    cv::Mat limit = tri.depth_per_projector_pixel(r.points, !r.decoded.proj_x.empty(),
+                                                  !r.decoded.proj_y.empty());
+    std::vector<float> steps;
+    steps.reserve(static_cast<size_t>(limit.total()));
+    for (int y = 0; y < limit.rows; ++y) {
+        auto *l = limit.ptr<float>(y);
+        for (int x = 0; x < limit.cols; ++x) {
+            l[x] *= static_cast<float>(r.unit_px);
+            if (std::isfinite(l[x]))
+                steps.push_back(l[x]);
+            l[x] *= static_cast<float>(params.outlier_steps);
+        }
+    }
+    r.step_mm = percentile(steps, 0.5);
+    reject_depth_outliers(r.points, reason, limit);
+    reject_isolated(r.points, reason, limit, params.speckle_size);
     r.times.add("triangulate", sw.elapsed_ms());
     return r;
 }
+
+namespace {
+nlohmann::json number_or_null(double v) {
+    return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr);
+}
+} // namespace
 
 std::string run_decode_job(const DecodeJob &job) {
     core::StageTimes times;
@@ -76,9 +178,64 @@ std::string run_decode_job(const DecodeJob &job) {
     const int count = patterns::expected_frames(set, job.patterns_dir + "/manifest.json");
     const io::FrameStack frames = io::load_frames(job.frames_dir, count);
     times.add("load_frames", sw.elapsed_ms());
-    Reconstruction r = reconstruct(set, frames, calib, job.device, job.params);
+    Reconstruction r = reconstruct(set, frames, calib, job.device, job.params, true);
     for (const auto &s : r.times.stages)
         times.add(s.first, s.second);
+    for (const auto &w : r.warnings)
+        std::fprintf(stderr, "warning: %s\n", w.c_str());
+
+    nlohmann::json rep;
+    rep["method"] = patterns::method_name(set.method);
+    rep["version"] = set.version;
+    rep["device"] = r.device;
+    rep["camera"] = {
+        {"width", frames.size().width}, {"height", frames.size().height}, {"bits", frames.bits}};
+    rep["frames"] = count;
+    rep["coordinate_unit_px"] = r.unit_px;
+    rep["depth_step_mm"] = number_or_null(r.step_mm);
+    rep["coded_axis"] = {{"disparity_fraction", r.axis_disparity},
+                         {"depth_per_pixel_mm", number_or_null(r.axis_mm_per_px)}};
+    if (std::isfinite(r.ray_gap_median))
+        rep["ray_gap_px"] = {{"median", r.ray_gap_median},
+                             {"p95", number_or_null(r.ray_gap_p95)},
+                             {"fit_limit", r.ray_gap_fit_limit}};
+    else
+        rep["ray_gap_px"] = nullptr;
+    rep["warnings"] = r.warnings;
+    nlohmann::json reasons;
+    std::vector<size_t> counts(kReasonCount, 0);
+    for (int y = 0; y < r.decoded.reason.rows; ++y)
+        for (int x = 0; x < r.decoded.reason.cols; ++x)
+            counts[std::min<size_t>(r.decoded.reason.at<unsigned char>(y, x), kReasonCount - 1)]++;
+    for (int i = 0; i < kReasonCount; ++i)
+        reasons[reason_name(static_cast<std::uint8_t>(i))] = counts[static_cast<size_t>(i)];
+    rep["pixels_by_reason"] = reasons;
+
+    if (!r.fit_error.empty()) {
+        // No output folder: the report goes beside it, for the record.
+        std::string aside = job.out_dir;
+        while (aside.size() > 1 && aside.back() == '/')
+            aside.pop_back();
+        aside += ".report.json";
+        rep["error"] = r.fit_error;
+        rep["point_count"] = 0;
+        rep["depth_range_mm"] = nullptr;
+        nlohmann::json st = nlohmann::json::object();
+        for (const auto &s : times.stages)
+            st[s.first] = s.second;
+        rep["timings_ms"] = st;
+        rep["total_ms"] = times.total_ms();
+        rep["peak_memory_kib"] = core::peak_rss_kib();
+        rep["outputs"] = nlohmann::json::array();
+        std::string where;
+        try {
+            io::write_text(aside, rep.dump(2) + "\n");
+            where = "report written to " + aside;
+        } catch (const Error &e) {
+            where = std::string("no report: ") + e.what();
+        }
+        throw Error(job.calib_path + ": " + r.fit_error + "; " + where);
+    }
     sw.reset();
 
     std::error_code ec;
@@ -107,23 +264,8 @@ std::string run_decode_job(const DecodeJob &job) {
     io::write_reason_png((out / "reasons.png").string(), r.decoded.reason);
     times.add("write_outputs", sw.elapsed_ms());
 
-    nlohmann::json rep;
-    rep["method"] = patterns::method_name(set.method);
-    rep["version"] = set.version;
     rep["point_count"] = n;
-    rep["device"] = r.device;
-    rep["camera"] = {
-        {"width", frames.size().width}, {"height", frames.size().height}, {"bits", frames.bits}};
-    rep["frames"] = count;
     rep["depth_range_mm"] = {range[0], range[1]};
-    nlohmann::json reasons;
-    std::vector<size_t> counts(kReasonCount, 0);
-    for (int y = 0; y < r.decoded.reason.rows; ++y)
-        for (int x = 0; x < r.decoded.reason.cols; ++x)
-            counts[std::min<size_t>(r.decoded.reason.at<unsigned char>(y, x), kReasonCount - 1)]++;
-    for (int i = 0; i < kReasonCount; ++i)
-        reasons[reason_name(static_cast<std::uint8_t>(i))] = counts[static_cast<size_t>(i)];
-    rep["pixels_by_reason"] = reasons;
     nlohmann::json st = nlohmann::json::object();
     for (const auto &s : times.stages)
         st[s.first] = s.second;

@@ -6,7 +6,9 @@
 #include "decode/decoder.hpp"
 #include "geometry/calibration.hpp"
 
+#include <cmath>
 #include <string>
+#include <vector>
 
 namespace fringe::decode {
 
@@ -15,13 +17,28 @@ struct Reconstruction {
     cv::Mat points; // CV_32FC3 camera frame, mm; NaN where decoded.reason != kValid
     core::StageTimes times;
     std::string device;
+    double unit_px = 0;   // coordinate_unit() of the set
+    double step_mm = NAN; // median depth of one coordinate unit over the points (NaN: none)
+    // Coded axis at the image centre (geometry::axis_sensitivity): fraction of the disparity
+    // it carries (1 with both axes) and its depth per projector pixel (mm).
+    double axis_disparity = 0, axis_mm_per_px = 0;
+    // Both axes: the decoded points' distances from their epipolar lines (projector pixels),
+    // over the pixels with both coordinates; NaN with one axis.
+    double ray_gap_median = NAN, ray_gap_p95 = NAN;
+    double ray_gap_fit_limit = NAN; // the median above which the calibration does not fit
+    std::string fit_error;          // non-empty: the calibration does not fit the frames
+    std::vector<std::string> warnings;
 };
 
-// Checks that the set, frames and calibration belong together (sizes), decodes, triangulates
-// and filters depth outliers. Throws fringe::Error naming what does not match.
+// Checks that the set, frames and calibration belong together (sizes) and that the coded axis
+// carries depth (refused below params.min_axis_disparity, a warning below
+// warn_axis_disparity), decodes, triangulates and filters: ray gap (both axes), depth outliers,
+// isolated points and speckle regions (see decoder.hpp). Throws fringe::Error naming what does
+// not match; also when the calibration evidently does not fit the frames (median ray gap above
+// the limit), unless `allow_misfit` (then Reconstruction::fit_error says so).
 Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack &frames,
                            const geometry::Calibration &calib, Device device,
-                           DecodeParams params = {});
+                           DecodeParams params = {}, bool allow_misfit = false);
 
 struct DecodeJob {
     std::string patterns_dir, frames_dir, calib_path, out_dir;
@@ -29,7 +46,9 @@ struct DecodeJob {
     DecodeParams params;
 };
 // Runs a job and writes OUT/cloud.ply, depth.png (+ depth16.png, depth.tiff), phase.png,
-// quality.png, reasons.png, report.json. Returns the report text.
+// quality.png, reasons.png, report.json. Returns the report text. When the calibration does not
+// fit the frames, writes the report to OUT.report.json beside OUT instead, creates no OUT and
+// throws fringe::Error.
 std::string run_decode_job(const DecodeJob &job);
 
 } // namespace fringe::decode

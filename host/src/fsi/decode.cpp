@@ -488,9 +488,10 @@ FsiResult decode(const FsiSet &s, const Spectra &sp, const geometry::Calibration
                 !std::isfinite(res.points.at<cv::Vec3f>(y, x)[2]))
                 res.reason.at<uchar>(y, x) = decode::kTriangulation;
     if (prm.outlier_mm > 0) {
-        decode::DecodeParams dp = prm.coarse;
-        dp.outlier_mm = prm.outlier_mm;
-        decode::reject_depth_outliers(res.points, res.reason, dp);
+        const cv::Mat limit(res.points.size(), CV_32F,
+                            cv::Scalar(static_cast<float>(prm.outlier_mm)));
+        decode::reject_depth_outliers(res.points, res.reason, limit);
+        decode::reject_isolated(res.points, res.reason, limit, prm.coarse.speckle_size);
     }
     for (int y = 0; y < Hc; ++y)
         for (int x = 0; x < Wc; ++x)

@@ -6,6 +6,8 @@
 
 #include <opencv2/core/utility.hpp>
 
+#include <algorithm>
+
 #include <cmath>
 #include <limits>
 
@@ -102,13 +104,44 @@ bool Triangulator::from_row(cv::Point2d cam_px, double proj_y, cv::Point3d &out)
     return solve_coordinate(calib_, camera_ray(calib_, rays_, cam_px), proj_y, 1, out);
 }
 
-bool Triangulator::from_point(cv::Point2d cam_px, cv::Point2d proj_px, cv::Point3d &out,
-                              double *gap) const {
+// The epipolar line of camera ray `ray` in the undistorted projector image, as homogeneous line
+// coefficients in projector pixels: l = K_p^-T [T]x R d, a pixel q on it has l . (q, 1) = 0.
+cv::Vec3d Triangulator::epipolar_line(const cv::Vec3d &ray) const {
+    const cv::Vec3d &T = calib_.T;
+    const cv::Vec3d a = calib_.R * ray;
+    const cv::Vec3d n = T.cross(a); // normal of the plane through both centres and the ray
+    return calib_.projector.K.inv().t() * n;
+}
+
+// Distance of undistorted projector pixel (normalised coordinates `pn`) from line `l`.
+static double line_distance(const Intrinsics &P, const cv::Vec3d &l, cv::Point2d pn) {
+    const cv::Vec3d q = P.K * cv::Vec3d(pn.x, pn.y, 1.0);
+    const double h = std::hypot(l[0], l[1]);
+    if (!(h > 0))
+        return std::numeric_limits<double>::quiet_NaN();
+    return std::fabs(l.dot(q / q[2])) / h;
+}
+
+double Triangulator::epipolar_distance(cv::Point2d cam_px, cv::Point2d proj_px) const {
     const cv::Vec3d d = camera_ray(calib_, rays_, cam_px);
     const cv::Point2d pn = undistort_point(calib_.projector, proj_px);
     if (!std::isfinite(d[0]) || !std::isfinite(d[1]) || !std::isfinite(pn.x) ||
         !std::isfinite(pn.y))
+        return std::numeric_limits<double>::quiet_NaN();
+    return line_distance(calib_.projector, epipolar_line(d), pn);
+}
+
+bool Triangulator::from_point(cv::Point2d cam_px, cv::Point2d proj_px, cv::Point3d &out,
+                              double *gap, double *epipolar_px) const {
+    const cv::Vec3d d = camera_ray(calib_, rays_, cam_px);
+    const cv::Point2d pn = undistort_point(calib_.projector, proj_px);
+    if (epipolar_px)
+        *epipolar_px = std::numeric_limits<double>::quiet_NaN();
+    if (!std::isfinite(d[0]) || !std::isfinite(d[1]) || !std::isfinite(pn.x) ||
+        !std::isfinite(pn.y))
         return false;
+    if (epipolar_px)
+        *epipolar_px = line_distance(calib_.projector, epipolar_line(d), pn);
     // Projector ray in the camera frame: C + t e.
     const cv::Vec3d e = calib_.R.t() * cv::Vec3d(pn.x, pn.y, 1.0);
     const cv::Vec3d C = -(calib_.R.t() * calib_.T);
@@ -130,7 +163,8 @@ bool Triangulator::from_point(cv::Point2d cam_px, cv::Point2d proj_px, cv::Point
     return true;
 }
 
-cv::Mat Triangulator::triangulate(const cv::Mat &proj_x, const cv::Mat &proj_y) const {
+cv::Mat Triangulator::triangulate(const cv::Mat &proj_x, const cv::Mat &proj_y,
+                                  cv::Mat *ray_gap_px) const {
     const cv::Size cam(calib_.camera.width, calib_.camera.height);
     auto check = [&](const cv::Mat &m, const char *name) {
         if (m.empty())
@@ -148,18 +182,27 @@ cv::Mat Triangulator::triangulate(const cv::Mat &proj_x, const cv::Mat &proj_y) 
         throw Error("triangulate: neither proj_x nor proj_y given");
     cv::Mat out(cam, CV_32FC3);
     const float fnan = std::numeric_limits<float>::quiet_NaN();
+    const bool want_gap = ray_gap_px && !proj_x.empty() && !proj_y.empty();
+    if (ray_gap_px)
+        ray_gap_px->release();
+    if (want_gap)
+        ray_gap_px->create(cam, CV_32F);
     cv::parallel_for_(cv::Range(0, cam.height), [&](const cv::Range &r) {
         for (int y = r.start; y < r.end; ++y) {
             const float *px = proj_x.empty() ? nullptr : proj_x.ptr<float>(y);
             const float *py = proj_y.empty() ? nullptr : proj_y.ptr<float>(y);
             auto *o = out.ptr<cv::Vec3f>(y);
+            float *g = want_gap ? ray_gap_px->ptr<float>(y) : nullptr;
             for (int x = 0; x < cam.width; ++x) {
                 cv::Point3d X;
                 bool ok = false;
                 const cv::Point2d c(x, y);
                 if (px && py) {
+                    double e = std::numeric_limits<double>::quiet_NaN();
                     if (std::isfinite(px[x]) && std::isfinite(py[x]))
-                        ok = from_point(c, {px[x], py[x]}, X);
+                        ok = from_point(c, {px[x], py[x]}, X, nullptr, &e);
+                    if (g)
+                        g[x] = static_cast<float>(e);
                 } else if (px) {
                     if (std::isfinite(px[x]))
                         ok = from_column(c, px[x], X);
@@ -172,6 +215,72 @@ cv::Mat Triangulator::triangulate(const cv::Mat &proj_x, const cv::Mat &proj_y) 
         }
     });
     return out;
+}
+
+// d(projector coordinate)/d(depth) along camera ray `d` (z = 1) at depth s, pinhole model:
+// X_p = s R d + T, n_i = X_p,i / X_p,z, c_i = f_i n_i + c0_i.
+static void coordinate_rates(const Calibration &c, const cv::Vec3d &d, double s, double &rx,
+                             double &ry) {
+    const cv::Vec3d a = c.R * d;
+    const cv::Vec3d &T = c.T;
+    const double zp = s * a[2] + T[2];
+    const double z2 = zp * zp;
+    rx = c.projector.K(0, 0) * (a[0] * T[2] - a[2] * T[0]) / z2;
+    ry = c.projector.K(1, 1) * (a[1] * T[2] - a[2] * T[1]) / z2;
+}
+
+cv::Mat Triangulator::depth_per_projector_pixel(const cv::Mat &points, bool x, bool y) const {
+    CV_Assert(points.type() == CV_32FC3 && points.size() == rays_.size() && (x || y));
+    cv::Mat out(points.size(), CV_32F);
+    const float inf = std::numeric_limits<float>::infinity();
+    const float fnan = std::numeric_limits<float>::quiet_NaN();
+    cv::parallel_for_(cv::Range(0, points.rows), [&](const cv::Range &r) {
+        for (int v = r.start; v < r.end; ++v) {
+            const auto *p = points.ptr<cv::Vec3f>(v);
+            const auto *ray = rays_.ptr<cv::Vec3d>(v);
+            auto *o = out.ptr<float>(v);
+            for (int u = 0; u < points.cols; ++u) {
+                if (!std::isfinite(p[u][2])) {
+                    o[u] = fnan;
+                    continue;
+                }
+                double rx, ry;
+                coordinate_rates(calib_, ray[u], p[u][2], rx, ry); // depth = s (ray z = 1)
+                const double rate = x && y ? std::hypot(rx, ry) : std::fabs(x ? rx : ry);
+                o[u] = rate > 0 ? static_cast<float>(1.0 / rate) : inf;
+            }
+        }
+    });
+    return out;
+}
+
+double AxisSensitivity::fraction(bool y) const {
+    const double h = std::hypot(rate_x, rate_y);
+    return h > 0 ? std::fabs(y ? rate_y : rate_x) / h : 0.0;
+}
+
+double AxisSensitivity::mm_per_pixel(bool y) const {
+    const double r = std::fabs(y ? rate_y : rate_x);
+    return r > 0 ? 1.0 / r : std::numeric_limits<double>::infinity();
+}
+
+AxisSensitivity axis_sensitivity(const Calibration &c) {
+    const Intrinsics &C = c.camera;
+    const cv::Point2d n = undistort_point(C, {C.K(0, 2), C.K(1, 2)});
+    const cv::Vec3d d(n.x, n.y, 1.0);
+    // Closest approach of the camera axis s d and the projector axis O + t e (camera frame).
+    const cv::Vec3d e = c.R.t() * cv::Vec3d(0, 0, 1);
+    const cv::Vec3d O = -(c.R.t() * c.T);
+    const double b = cv::norm(c.T);
+    const double dd = d.dot(d), ee = e.dot(e), de = d.dot(e), dO = d.dot(O), eO = e.dot(O);
+    const double den = dd * ee - de * de;
+    double s = den > 1e-12 * dd * ee ? (dO * ee - de * eO) / den : 0.0;
+    if (!std::isfinite(s))
+        s = 0.0;
+    AxisSensitivity a;
+    a.depth_mm = std::max(100.0, std::min(std::max(s, 3.0 * b), 100.0 * b));
+    coordinate_rates(c, d, a.depth_mm, a.rate_x, a.rate_y);
+    return a;
 }
 
 } // namespace fringe::geometry

@@ -30,11 +30,12 @@ size_t write_ply(const std::string &path, const cv::Mat &points, const cv::Mat &
     out << "ply\nformat binary_little_endian 1.0\ncomment fringe structured-light scan, "
            "millimetres, camera frame\nelement vertex "
         << n
-        << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\n"
+        << "\nproperty float x\nproperty float y\nproperty float z\nproperty float u\n"
+           "property float v\nproperty uchar red\n"
            "property uchar green\nproperty uchar blue\nproperty float intensity\n"
            "property float quality\nend_header\n";
     std::vector<char> buf;
-    buf.reserve(n * 23);
+    buf.reserve(n * 31);
     auto put_f = [&](float v) {
         char b[4];
         std::memcpy(b, &v, 4); // little-endian hosts only (x86, ARM Linux)
@@ -50,6 +51,8 @@ size_t write_ply(const std::string &path, const cv::Mat &points, const cv::Mat &
             put_f(p[0]);
             put_f(p[1]);
             put_f(p[2]);
+            put_f(static_cast<float>(x)); // the camera pixel of the point
+            put_f(static_cast<float>(y));
             const auto g = static_cast<char>(
                 static_cast<unsigned char>(std::lround(std::fmin(1.0, std::fmax(0.0, in)) * 255)));
             buf.push_back(g);
@@ -131,12 +134,14 @@ void write_reason_png(const std::string &path, const cv::Mat &reason) {
         {0, 255, 0},     // 8 triangulation failed: green
         {128, 0, 128},   // 9 depth outlier: purple
         {0, 0, 128},     // 10 mixed pixel: dark red
+        {255, 255, 0},   // 11 ray gap: cyan
+        {160, 160, 255}, // 12 isolated: pink
     };
     cv::Mat out(reason.size(), CV_8UC3);
     for (int y = 0; y < reason.rows; ++y)
         for (int x = 0; x < reason.cols; ++x) {
             const unsigned r = reason.at<unsigned char>(y, x);
-            out.at<cv::Vec3b>(y, x) = r < 11 ? kColours[r] : cv::Vec3b(128, 128, 128);
+            out.at<cv::Vec3b>(y, x) = r < sizeof kColours / sizeof kColours[0] ? kColours[r] : cv::Vec3b(128, 128, 128);
         }
     if (!cv::imwrite(path, out))
         throw Error(path + ": cannot write the reason picture");

@@ -8,7 +8,8 @@
 namespace fringe::io {
 
 // Binary little-endian PLY of the finite points of `points` (CV_32FC3, mm). Vertex properties:
-// float x y z, uchar red green blue (the gray intensity, for viewers), float intensity
+// float x y z, float u v (the camera pixel: column and row of the point in `points`), uchar red
+// green blue (the gray intensity, for viewers), float intensity
 // (0..1), float quality (modulation over noise-free full scale, 0..1; MeshLab's "quality",
 // a CloudCompare scalar field). Returns the number of points written.
 size_t write_ply(const std::string &path, const cv::Mat &points, const cv::Mat &intensity,

@@ -15,7 +15,9 @@ enum {
     R_UNWRAP = 4,
     R_AMBIGUOUS = 5,
     R_OUTSIDE = 6,
-    R_MIXED = 10
+    R_MIXED = 10,
+    R_RAYGAP = 11,   // set on the host (pipeline), listed for completeness
+    R_ISOLATED = 12  // likewise
 };
 
 // atan2 to about 1e-5 rad (a minimax polynomial of atan on [0, 1]): the phase needs no more
@@ -299,22 +301,41 @@ __kernel void gray_psp_decode(__global const uchar *fr, int is16, int npix, int4
     reason[i] = r;
 }
 
-// decode::mixed_pixels_reference: a valid pixel whose modulation is below ratio times the
-// largest of its 3x3 neighbourhood inside the image becomes R_MIXED; every pixel not valid gets
-// NaN in the coordinate images there are (cx, cy may be null). One work-item: 16 pixels of a
-// row from x0 = 16 x get_global_id(0); inside the row as whole vectors, the row's first and
-// last vectors pixel by pixel (clamped indices repeat an inside pixel, which leaves the maximum
-// as it is).
-inline void mixed_pixel(__global const float *mod, __global uchar *reason, __global float *cx,
-                        __global float *cy, int width, size_t up, size_t row, size_t dn, int x,
-                        float ratio) {
+// decode::mixed_pixels_reference: with c = B / A' (A' = max(A, afloor)), a valid pixel whose
+// contrast is below ratio times a 3x3 neighbour's (B A'_n < (ratio A') B_n), or that has a
+// neighbour whose contrast is below ratio times its own (B_n A' < (ratio B) A'_n) while its B is
+// below ratio times the largest B of the 3x3, becomes R_MIXED; every pixel not valid gets NaN
+// in the coordinate images there are (cx, cy may be null). One work-item: 16 pixels of a row
+// from x0 = 16 x get_global_id(0); inside the row as whole vectors, the row's first and last
+// vectors pixel by pixel (clamped indices repeat an inside pixel, as the reference does).
+inline void mixed_pixel(__global const float *mod, __global const float *mean,
+                        __global uchar *reason, __global float *cx, __global float *cy, int width,
+                        size_t up, size_t row, size_t dn, int x, float ratio, float afloor) {
     const int xl = max(x - 1, 0), xr = min(x + 1, width - 1);
-    const float m = mod[row + x];
-    float pk = fmax(fmax(mod[up + xl], mod[up + x]), mod[up + xr]);
-    pk = fmax(pk, fmax(fmax(mod[row + xl], m), mod[row + xr]));
-    pk = fmax(pk, fmax(fmax(mod[dn + xl], mod[dn + x]), mod[dn + xr]));
+    const float m = mod[row + x], a = fmax(mean[row + x], afloor);
+    const float ra = ratio * a, rm = ratio * m;
+    int blended = 0, unlit = 0;
+    float peak = m;
+#define MIXED_AT(o)                                                                                \
+    {                                                                                              \
+        const float an = fmax(mean[o], afloor), bn = mod[o];                                       \
+        blended |= m * an < ra * bn;                                                               \
+        unlit |= bn * a < rm * an;                                                                 \
+        peak = fmax(peak, bn);                                                                     \
+    }
+    MIXED_AT(up + xl)
+    MIXED_AT(up + x)
+    MIXED_AT(up + xr)
+    MIXED_AT(row + xl)
+    MIXED_AT(row + x)
+    MIXED_AT(row + xr)
+    MIXED_AT(dn + xl)
+    MIXED_AT(dn + x)
+    MIXED_AT(dn + xr)
+#undef MIXED_AT
     uchar r = reason[row + x];
-    r = (r == R_VALID && ratio > 0.0f && m < ratio * pk) ? (uchar)R_MIXED : r;
+    r = (r == R_VALID && ratio > 0.0f && (blended || (unlit && m < ratio * peak))) ? (uchar)R_MIXED
+                                                                                  : r;
     reason[row + x] = r;
     if (cx)
         cx[row + x] = r != R_VALID ? NAN : cx[row + x];
@@ -322,12 +343,24 @@ inline void mixed_pixel(__global const float *mod, __global uchar *reason, __glo
         cy[row + x] = r != R_VALID ? NAN : cy[row + x];
 }
 
-__attribute__((always_inline)) inline float16 max3_16(__global const float *p) {
-    return fmax(fmax(vload16(0, p - 1), vload16(0, p)), vload16(0, p + 1));
+// The three horizontal neighbours of 16 pixels (B at p, A at q): `blended` and `unlit` as in
+// mixed_pixel, and the largest B into `peak`.
+__attribute__((always_inline)) inline void mixed3_16(__global const float *p,
+                                                     __global const float *q, float16 m,
+                                                     float16 a, float16 ra, float16 rm,
+                                                     float afloor, int16 *blended, int16 *unlit,
+                                                     float16 *peak) {
+    for (int d = -1; d <= 1; ++d) {
+        const float16 an = fmax(vload16(0, q + d), afloor), bn = vload16(0, p + d);
+        *blended |= isless(m * an, ra * bn);
+        *unlit |= isless(bn * a, rm * an);
+        *peak = fmax(*peak, bn);
+    }
 }
 
-__kernel void mixed_pixels(__global const float *mod, __global uchar *reason, __global float *cx,
-                           __global float *cy, int width, int height, float ratio) {
+__kernel void mixed_pixels(__global const float *mod, __global const float *mean,
+                           __global uchar *reason, __global float *cx, __global float *cy,
+                           int width, int height, float ratio, float afloor) {
     const int x0 = (int)get_global_id(0) * 16, y = (int)get_global_id(1);
     if (x0 >= width || y >= height)
         return;
@@ -335,14 +368,20 @@ __kernel void mixed_pixels(__global const float *mod, __global uchar *reason, __
                  dn = (size_t)min(y + 1, height - 1) * width;
     if (x0 == 0 || x0 + 16 >= width) {
         for (int x = x0; x < min(x0 + 16, width); ++x)
-            mixed_pixel(mod, reason, cx, cy, width, up, row, dn, x, ratio);
+            mixed_pixel(mod, mean, reason, cx, cy, width, up, row, dn, x, ratio, afloor);
         return;
     }
     const size_t i = row + (size_t)x0;
-    const float16 m = vload16(0, mod + i);
-    const float16 pk = fmax(fmax(max3_16(mod + up + x0), max3_16(mod + i)), max3_16(mod + dn + x0));
+    const float16 m = vload16(0, mod + i), a = fmax(vload16(0, mean + i), afloor);
+    const float16 ra = ratio * a, rm = ratio * m;
+    int16 blended = (int16)(0), unlit = (int16)(0);
+    float16 peak = m;
+    mixed3_16(mod + up + x0, mean + up + x0, m, a, ra, rm, afloor, &blended, &unlit, &peak);
+    mixed3_16(mod + i, mean + i, m, a, ra, rm, afloor, &blended, &unlit, &peak);
+    mixed3_16(mod + dn + x0, mean + dn + x0, m, a, ra, rm, afloor, &blended, &unlit, &peak);
+    const int16 mixed = blended | (unlit & isless(m, ratio * peak));
     int16 r = convert_int16(vload16(0, reason + i));
-    r = select(r, (int16)(R_MIXED), (r == R_VALID) & (m < ratio * pk) & (int16)(-(ratio > 0.0f)));
+    r = select(r, (int16)(R_MIXED), (r == R_VALID) & mixed & (int16)(-(ratio > 0.0f)));
     vstore16(convert_uchar16(r), 0, reason + i);
     if (cx)
         vstore16(select(vload16(0, cx + i), (float16)(NAN), r != R_VALID), 0, cx + i);

@@ -522,15 +522,17 @@ void gray_psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStac
     check(clFinish(rt.queue()), "clFinish");
 }
 
-void mixed_pixels(Runtime &rt, const cv::Mat &modulation, float ratio, cv::Mat &reason,
-                  cv::Mat &proj_x, cv::Mat &proj_y) {
+void mixed_pixels(Runtime &rt, const cv::Mat &modulation, const cv::Mat &mean, float ratio,
+                  float a_floor, cv::Mat &reason, cv::Mat &proj_x, cv::Mat &proj_y) {
     const cv::Size sz = reason.size();
     CV_Assert(modulation.type() == CV_32F && reason.type() == CV_8U && modulation.size() == sz &&
               modulation.isContinuous() && reason.isContinuous());
+    CV_Assert(mean.type() == CV_32F && mean.size() == sz && mean.isContinuous());
     for (const cv::Mat *c : {&proj_x, &proj_y})
         CV_Assert(c->empty() || (c->type() == CV_32F && c->size() == sz && c->isContinuous()));
-    Buffer bmod, breason, bx, by;
+    Buffer bmod, bmean, breason, bx, by;
     make_input(rt, bmod, modulation.data, modulation.total() * sizeof(float));
+    make_input(rt, bmean, mean.data, mean.total() * sizeof(float));
     auto in_out = [&](Buffer &b, cv::Mat &m) {
         cl_int err = CL_SUCCESS;
         b.mem = clCreateBuffer(rt.context(), CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR,
@@ -544,12 +546,14 @@ void mixed_pixels(Runtime &rt, const cv::Mat &modulation, float ratio, cv::Mat &
         in_out(by, proj_y);
     cl_kernel k = rt.kernel("mixed_pixels");
     arg_mem(k, 0, bmod);
-    arg_mem(k, 1, breason);
-    arg_mem(k, 2, bx);
-    arg_mem(k, 3, by);
-    arg(k, 4, static_cast<cl_int>(sz.width));
-    arg(k, 5, static_cast<cl_int>(sz.height));
-    arg(k, 6, static_cast<cl_float>(ratio));
+    arg_mem(k, 1, bmean);
+    arg_mem(k, 2, breason);
+    arg_mem(k, 3, bx);
+    arg_mem(k, 4, by);
+    arg(k, 5, static_cast<cl_int>(sz.width));
+    arg(k, 6, static_cast<cl_int>(sz.height));
+    arg(k, 7, static_cast<cl_float>(ratio));
+    arg(k, 8, static_cast<cl_float>(a_floor));
     // 16 pixels of a row per work-item.
     const size_t local[2] = {16, 1};
     const size_t global[2] = {(static_cast<size_t>(sz.width) + 255) / 256 * 16,

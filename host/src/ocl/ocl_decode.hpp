@@ -47,7 +47,7 @@ void gray_psp(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
 
 // decode::mixed_pixels_reference on the device: the same arguments and results (continuous
 // images; empty coordinate images are left alone).
-void mixed_pixels(Runtime &rt, const cv::Mat &modulation, float ratio, cv::Mat &reason,
-                  cv::Mat &proj_x, cv::Mat &proj_y);
+void mixed_pixels(Runtime &rt, const cv::Mat &modulation, const cv::Mat &mean, float ratio,
+                  float a_floor, cv::Mat &reason, cv::Mat &proj_x, cv::Mat &proj_y);
 
 } // namespace fringe::ocl
