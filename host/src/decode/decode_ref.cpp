@@ -474,14 +474,50 @@ void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limi
         }
 }
 
+size_t reject_mixed_depth_edges(cv::Mat &points, const cv::Mat &modulation, cv::Mat &reason,
+                                const cv::Mat &limit_mm, float ratio) {
+    CV_Assert(points.type() == CV_32FC3 && limit_mm.type() == CV_32F &&
+              modulation.type() == CV_32F && limit_mm.size() == points.size() &&
+              modulation.size() == points.size() && reason.size() == points.size());
+    if (!(ratio > 0))
+        return 0;
+    const cv::Mat src = points.clone();
+    size_t rejected = 0;
+    for (int y = 0; y < src.rows; ++y)
+        for (int x = 0; x < src.cols; ++x) {
+            const float z = src.at<cv::Vec3f>(y, x)[2];
+            if (!std::isfinite(z))
+                continue;
+            const float b = modulation.at<float>(y, x), lim = limit_mm.at<float>(y, x);
+            bool edge = false;
+            float peak = b;
+            for (int dy = -1; dy <= 1; ++dy)
+                for (int dx = -1; dx <= 1; ++dx) {
+                    const int yy = y + dy, xx = x + dx;
+                    if ((!dx && !dy) || yy < 0 || xx < 0 || yy >= src.rows || xx >= src.cols)
+                        continue;
+                    const float zn = src.at<cv::Vec3f>(yy, xx)[2];
+                    edge = edge || (std::isfinite(zn) && std::fabs(zn - z) > lim);
+                    peak = std::fmax(peak, modulation.at<float>(yy, xx));
+                }
+            if (edge && b < ratio * peak) {
+                points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
+                reason.at<unsigned char>(y, x) = kMixedPixel;
+                ++rejected;
+            }
+        }
+    return rejected;
+}
+
 size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm,
                        int speckle_size) {
     CV_Assert(points.type() == CV_32FC3 && limit_mm.type() == CV_32F &&
               limit_mm.size() == points.size() && reason.size() == points.size());
     const int w = points.cols, h = points.rows;
     const size_t n = static_cast<size_t>(w) * static_cast<size_t>(h);
-    auto z = [&](size_t i) { return points.at<cv::Vec3f>(static_cast<int>(i / w),
-                                                         static_cast<int>(i % w))[2]; };
+    auto z = [&](size_t i) {
+        return points.at<cv::Vec3f>(static_cast<int>(i / w), static_cast<int>(i % w))[2];
+    };
     auto lim = [&](size_t i) {
         return limit_mm.at<float>(static_cast<int>(i / w), static_cast<int>(i % w));
     };

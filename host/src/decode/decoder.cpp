@@ -152,8 +152,8 @@ void mixed_pixels_reference(const cv::Mat &modulation, const cv::Mat &mean, floa
                             float a_floor, cv::Mat &reason, cv::Mat &proj_x, cv::Mat &proj_y) {
     const cv::Size sz = reason.size();
     if (ratio > 0) {
-        CV_Assert(modulation.type() == CV_32F && mean.type() == CV_32F &&
-                  modulation.size() == sz && mean.size() == sz);
+        CV_Assert(modulation.type() == CV_32F && mean.type() == CV_32F && modulation.size() == sz &&
+                  mean.size() == sz);
         const int w = sz.width, h = sz.height;
         for (int y = 0; y < h; ++y) {
             auto *r = reason.ptr<unsigned char>(y);

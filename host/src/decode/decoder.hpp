@@ -53,23 +53,23 @@ struct DecodeParams {
                                         // reject the pixel (radians)
     int ftp_direction = 1;              // +1 when the projector column grows with the camera column
                                         // (decode() sets it from the calibration), else -1
-    double edge_contrast_ratio = 0.5; // contrast B / A below this x the largest contrast of the
-                                      // 3x3 neighbourhood: mixed pixel (mixed_pixels_reference)
+    double edge_contrast_ratio = 0.5;   // contrast B / A below this x the largest contrast of the
+                                        // 3x3 neighbourhood: mixed pixel (mixed_pixels_reference)
     // Depth thresholds scale with the depth of one coordinate unit at each pixel:
     //   step_mm = |dz/dc| x unit, |dz/dc| from the triangulation (mm per projector pixel along
     //   the coded coordinate, or along the epipolar line with both axes), unit = one Gray code
     //   step (GrayBlock::unit) for gray, phase_unit x the finest period for the phase methods.
-    double phase_unit = 1.0 / 16;  // phase methods: one coordinate unit, fraction of the finest
-                                   // period (1 px for the default 16 px period)
-    double outlier_steps = 2.0;    // depth filter: a jump above this x step_mm separates
-                                   // neighbours (reject_depth_outliers, the speckle regions)
-    int speckle_size = 20;         // regions of fewer valid pixels, joined to nothing around
-                                   // them, are rejected (kIsolated); lone points always are
-    double ray_gap_units = 2.0;    // both axes: a point further than this x unit (projector
-                                   // pixels) from its epipolar line is rejected (kRayGap)
-    double ray_gap_fit_units = 1.0; // both axes: a median gap above this x unit (and 0.5 px)
-                                    // means the calibration does not fit the frames: the
-                                    // decode fails
+    double phase_unit = 1.0 / 16;     // phase methods: one coordinate unit, fraction of the finest
+                                      // period (1 px for the default 16 px period)
+    double outlier_steps = 2.0;       // depth filter: a jump above this x step_mm separates
+                                      // neighbours (reject_depth_outliers, the speckle regions)
+    int speckle_size = 20;            // regions of fewer valid pixels, joined to nothing around
+                                      // them, are rejected (kIsolated); lone points always are
+    double ray_gap_units = 2.0;       // both axes: a point further than this x unit (projector
+                                      // pixels) from its epipolar line is rejected (kRayGap)
+    double ray_gap_fit_units = 1.0;   // both axes: a median gap above this x unit (and 0.5 px)
+                                      // means the calibration does not fit the frames: the
+                                      // decode fails
     double min_axis_disparity = 0.1;  // one axis coded: refuse when the coordinate carries less
                                       // than this fraction of the disparity (cosine of its angle
                                       // to the epipolar line at the image centre)
@@ -151,11 +151,18 @@ void mixed_pixels_reference(const cv::Mat &modulation, const cv::Mat &mean, floa
 // neighbours) to all but one of them, so that isolated pairs go too; sets reason kDepthOutlier
 // and NaN in `points` (CV_32FC3).
 void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm);
+// The mixed-pixel test of the triangulated points: a valid point at a depth edge (a valid
+// 8-neighbour more than `limit_mm`, the point's own, CV_32F per pixel, away in depth) whose
+// modulation B is below `ratio` times the largest B of its 3x3 neighbourhood becomes
+// kMixedPixel (NaN in `points`): it blends a bright and a dim surface, and the bright one
+// dominates its phase while its contrast stays (mixed_pixels_reference cannot see it). A
+// printed edge on one surface has no depth edge, so it stays. Returns the number rejected.
+size_t reject_mixed_depth_edges(cv::Mat &points, const cv::Mat &modulation, cv::Mat &reason,
+                                const cv::Mat &limit_mm, float ratio);
 // Rejects points without support (kIsolated, NaN in `points`): the regions of valid points
 // connected through 8-neighbours whose depths differ by at most the larger of their two
 // `limit_mm` values, when smaller than `speckle_size` pixels; a lone point (no valid
 // 8-neighbour) always goes. Returns the number rejected.
-size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm,
-                       int speckle_size);
+size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm, int speckle_size);
 
 } // namespace fringe::decode

@@ -53,8 +53,10 @@ void check_coded_axis(const patterns::PatternSet &set, const geometry::Calibrati
                   axis, y ? "rows" : "columns", 100.0 * r.axis_disparity, r.axis_mm_per_px,
                   a.mm_per_pixel(!y), other, a.depth_mm);
     if (r.axis_disparity < p.min_axis_disparity)
-        throw Error(std::string(what) + ": it runs along the epipolar lines and gives no depth; "
-                    "code axis " + other + " (fringe patterns --axes " + other + " or xy)");
+        throw Error(std::string(what) +
+                    ": it runs along the epipolar lines and gives no depth; "
+                    "code axis " +
+                    other + " (fringe patterns --axes " + other + " or xy)");
     if (r.axis_disparity < p.warn_axis_disparity)
         r.warnings.push_back(std::string(what) + ": depth noise is " +
                              std::to_string(static_cast<int>(std::lround(1.0 / r.axis_disparity))) +
@@ -154,6 +156,8 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
         }
     }
     r.step_mm = percentile(steps, 0.5);
+    reject_mixed_depth_edges(r.points, r.decoded.modulation, reason, limit,
+                             static_cast<float>(params.edge_contrast_ratio));
     reject_depth_outliers(r.points, reason, limit);
     reject_isolated(r.points, reason, limit, params.speckle_size);
     r.times.add("triangulate", sw.elapsed_ms());

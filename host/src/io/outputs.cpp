@@ -141,7 +141,8 @@ void write_reason_png(const std::string &path, const cv::Mat &reason) {
     for (int y = 0; y < reason.rows; ++y)
         for (int x = 0; x < reason.cols; ++x) {
             const unsigned r = reason.at<unsigned char>(y, x);
-            out.at<cv::Vec3b>(y, x) = r < sizeof kColours / sizeof kColours[0] ? kColours[r] : cv::Vec3b(128, 128, 128);
+            out.at<cv::Vec3b>(y, x) =
+                r < sizeof kColours / sizeof kColours[0] ? kColours[r] : cv::Vec3b(128, 128, 128);
         }
     if (!cv::imwrite(path, out))
         throw Error(path + ": cannot write the reason picture");
