@@ -76,7 +76,10 @@ void decode_writes_every_output(void **) {
         assert_true(rep["timings_ms"].contains("triangulate"));
         const std::string device = rep["device"].get<std::string>();
         assert_true(device.rfind(dev == std::string("opencl") ? "opencl" : "cpu-ref", 0) == 0);
-        // PLY: the header announces n vertices of 23 bytes and the body holds exactly that.
+        // One coded axis: the ray gap key is there, null.
+        assert_true(rep.contains("ray_gap_px") && rep["ray_gap_px"].is_null());
+        // PLY: the header announces n vertices of 31 bytes (x y z u v, rgb, intensity,
+        // quality) and the body holds exactly that.
         const std::string ply = slurp(out + "/cloud.ply");
         const size_t end = ply.find("end_header\n");
         assert_true(end != std::string::npos);
@@ -84,10 +87,11 @@ void decode_writes_every_output(void **) {
         assert_non_null(std::strstr(header.c_str(), "format binary_little_endian 1.0"));
         assert_non_null(
             std::strstr(header.c_str(), ("element vertex " + std::to_string(n)).c_str()));
-        assert_non_null(
-            std::strstr(header.c_str(), "property float x\nproperty float y\nproperty float z"));
+        assert_non_null(std::strstr(header.c_str(),
+                                    "property float x\nproperty float y\nproperty float z\n"
+                                    "property float u\nproperty float v\n"));
         assert_non_null(std::strstr(header.c_str(), "property float quality"));
-        assert_int_equal(ply.size() - end - 11, n * 23);
+        assert_int_equal(ply.size() - end - 11, n * 31);
         float z = 0;
         std::memcpy(&z, ply.data() + end + 11 + 8, 4);
         assert_true(z > 250 && z < 350); // mm: the fixture scene sits at 300 to 330 mm

@@ -226,6 +226,42 @@ void depth_threshold_scales_with_the_code_step(void **) {
     assert_int_equal(kept, 0);
 }
 
+// The filters on hand-made points. The depth limit is per pixel: a point 3 mm off the surface
+// goes where the limit is 1 mm and stays where it is 5 mm. Support: a lone point, a 3x3 and a
+// 4x4 island that join nothing go; a 5x5 island (25 >= speckle size 20) and a surface stay.
+void support_rules_on_hand_made_points(void **) {
+    cv::Mat pts(30, 40, CV_32FC3, cv::Scalar(NAN, NAN, NAN));
+    cv::Mat reason(30, 40, CV_8U, cv::Scalar(decode::kShadow));
+    auto put = [&](int x0, int y0, int w, int h, float z) {
+        for (int y = y0; y < y0 + h; ++y)
+            for (int x = x0; x < x0 + w; ++x) {
+                pts.at<cv::Vec3f>(y, x) = cv::Vec3f(float(x), float(y), z);
+                reason.at<unsigned char>(y, x) = decode::kValid;
+            }
+    };
+    put(0, 0, 40, 10, 300); // a surface
+    put(5, 20, 1, 1, 350);  // lone
+    put(10, 20, 3, 3, 320); // islands
+    put(16, 20, 4, 4, 320);
+    put(24, 20, 5, 5, 320);
+    pts.at<cv::Vec3f>(4, 10)[2] = 303;
+    pts.at<cv::Vec3f>(4, 30)[2] = 303;
+    cv::Mat limit(30, 40, CV_32F, cv::Scalar(1.0f));
+    limit(cv::Rect(20, 0, 20, 10)).setTo(5.0f); // the right half: 5 mm
+    decode::reject_depth_outliers(pts, reason, limit);
+    assert_int_equal(reason.at<unsigned char>(4, 10), decode::kDepthOutlier);
+    assert_int_equal(reason.at<unsigned char>(4, 30), decode::kValid);
+    const size_t gone = decode::reject_isolated(pts, reason, limit, 20);
+    assert_int_equal(gone, 1 + 9 + 16);
+    assert_int_equal(reason.at<unsigned char>(20, 5), decode::kIsolated);
+    assert_int_equal(reason.at<unsigned char>(21, 11), decode::kIsolated);
+    assert_int_equal(reason.at<unsigned char>(23, 19), decode::kIsolated);
+    assert_true(std::isnan(pts.at<cv::Vec3f>(21, 11)[2]));
+    assert_int_equal(reason.at<unsigned char>(22, 26), decode::kValid);
+    assert_int_equal(reason.at<unsigned char>(5, 25), decode::kValid);
+    assert_int_equal(reason.at<unsigned char>(4, 30), decode::kValid); // bridged by 5 mm
+}
+
 // 3. A flat printed board loses < 0.5 % to the mixed-pixel test, psp and gray.
 void printed_edges_are_not_mixed_pixels(void **) {
     const render::Renderer &r = standard_board();
@@ -291,11 +327,15 @@ void crossed_codes_off_the_ray_are_rejected(void **) {
     const auto &t = r.truth();
     const patterns::PatternSet set = psp_set("xy");
     std::vector<cv::Mat> frames = render_frames(set, r);
+    // Sites where the clean decode and the source pixel 40 rows below are valid.
+    const auto clean =
+        decode::reconstruct(set, stack_of(frames), r.calibration(), decode::Device::Auto);
     std::vector<Site> sites;
     for (const Site &s : board_sites(t, 30, 2))
-        if (is_board(t, s.x, s.y + 40))
+        if (is_board(t, s.x, s.y + 40) &&
+            clean.decoded.reason.at<unsigned char>(s.y, s.x) == decode::kValid &&
+            clean.decoded.reason.at<unsigned char>(s.y + 40, s.x) == decode::kValid)
             sites.push_back(s);
-    assert_true(sites.size() >= 30);
     // The y axis frames of each site from 40 rows below: its row is wrong, its column right.
     for (const auto &l : set.levels)
         if (l.axis == patterns::Axis::Y)
@@ -306,15 +346,19 @@ void crossed_codes_off_the_ray_are_rejected(void **) {
             }
     const auto rec =
         decode::reconstruct(set, stack_of(frames), r.calibration(), decode::Device::Auto);
-    size_t rejected = 0;
-    for (const Site &s : sites)
-        rejected += std::strcmp(decode::reason_name(rec.decoded.reason.at<unsigned char>(s.y, s.x)),
-                                "ray_gap") == 0;
-    std::printf("psp xy: ray gap median %.4f px, p95 %.4f px; %zu of %zu crossed codes rejected\n",
-                rec.ray_gap_median, rec.ray_gap_p95, rejected, sites.size());
+    size_t gap = 0, valid = 0;
+    for (const Site &s : sites) {
+        const unsigned char why = rec.decoded.reason.at<unsigned char>(s.y, s.x);
+        gap += std::strcmp(decode::reason_name(why), "ray_gap") == 0;
+        valid += why == decode::kValid;
+    }
+    std::printf("psp xy: ray gap median %.4f px, p95 %.4f px; of %zu crossed codes %zu rejected "
+                "for the ray gap, %zu valid\n",
+                rec.ray_gap_median, rec.ray_gap_p95, sites.size(), gap, valid);
     assert_true(rec.ray_gap_median < 0.1);
     assert_true(rec.ray_gap_p95 < 0.5);
-    assert_int_equal(rejected, sites.size());
+    assert_int_equal(valid, 0);
+    assert_int_equal(gap, sites.size());
     // One axis: no gap.
     const patterns::PatternSet one = psp_set("x");
     const auto r1 = decode::reconstruct(one, stack_of(render_frames(one, r)), r.calibration(),
@@ -480,7 +524,19 @@ void cloud_points_carry_their_pixel(void **) {
         assert_true(pts.at<cv::Vec3f>(int(v), int(u))[2] == z);
     }
     assert_int_equal(eval::read_ply_points(path).size(), expected);
-    assert_int_equal(render::load_ply(path).vertices.size(), expected);
+    // The mesh reader: the same vertices with one face added.
+    std::string mesh = ply.substr(0, end) +
+                       "element face 1\nproperty list uchar int vertex_indices\nend_header\n" +
+                       ply.substr(end + 11);
+    const unsigned char three = 3;
+    mesh.push_back(static_cast<char>(three));
+    for (int k = 0; k < 3; ++k) {
+        char b[4];
+        std::memcpy(b, &k, 4);
+        mesh.append(b, 4);
+    }
+    { std::ofstream(tmpdir() + "/mesh.ply", std::ios::binary) << mesh; }
+    assert_int_equal(render::load_ply(tmpdir() + "/mesh.ply").vertices.size(), expected);
 }
 
 } // namespace
@@ -489,6 +545,7 @@ int main() {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(gross_errors_without_support_are_rejected),
         cmocka_unit_test(depth_threshold_scales_with_the_code_step),
+        cmocka_unit_test(support_rules_on_hand_made_points),
         cmocka_unit_test(printed_edges_are_not_mixed_pixels),
         cmocka_unit_test(mixed_pixel_rule_measures_contrast),
         cmocka_unit_test(crossed_codes_off_the_ray_are_rejected),

@@ -198,9 +198,8 @@ void depth_filter_rejects_lone_points_and_pairs(void **) {
     pts.at<cv::Vec3f>(3, 3)[2] = 310.f;   // lone
     pts.at<cv::Vec3f>(12, 14)[2] = 319.f; // a pair on the edge
     pts.at<cv::Vec3f>(13, 14)[2] = 319.2f;
-    decode::DecodeParams p;
-    p.outlier_mm = 1.0;
-    decode::reject_depth_outliers(pts, reason, p);
+    const cv::Mat limit(20, 20, CV_32F, cv::Scalar(1.0f)); // mm, every pixel
+    decode::reject_depth_outliers(pts, reason, limit);
     assert_int_equal(reason.at<uchar>(3, 3), decode::kDepthOutlier);
     assert_int_equal(reason.at<uchar>(12, 14), decode::kDepthOutlier);
     assert_int_equal(reason.at<uchar>(13, 14), decode::kDepthOutlier);
@@ -214,7 +213,7 @@ void depth_filter_rejects_lone_points_and_pairs(void **) {
     few.at<cv::Vec3f>(0, 0) = cv::Vec3f(0, 0, 300);
     few.at<cv::Vec3f>(0, 1) = cv::Vec3f(1, 0, 300.5f);
     few.at<cv::Vec3f>(1, 1) = cv::Vec3f(1, 1, 305);
-    decode::reject_depth_outliers(few, r2, p);
+    decode::reject_depth_outliers(few, r2, cv::Mat(3, 3, CV_32F, cv::Scalar(1.0f)));
     assert_int_equal(r2.at<uchar>(0, 0), decode::kValid);
     assert_int_equal(r2.at<uchar>(0, 1), decode::kValid);
     assert_int_equal(r2.at<uchar>(1, 1), decode::kDepthOutlier);
