@@ -16,8 +16,8 @@ enum {
     R_AMBIGUOUS = 5,
     R_OUTSIDE = 6,
     R_MIXED = 10,
-    R_RAYGAP = 11,   // set on the host (pipeline), listed for completeness
-    R_ISOLATED = 12  // likewise
+    R_RAYGAP = 11,  // set on the host (pipeline), listed for completeness
+    R_ISOLATED = 12 // likewise
 };
 
 // atan2 to about 1e-5 rad (a minimax polynomial of atan on [0, 1]): the phase needs no more
@@ -335,7 +335,7 @@ inline void mixed_pixel(__global const float *mod, __global const float *mean,
 #undef MIXED_AT
     uchar r = reason[row + x];
     r = (r == R_VALID && ratio > 0.0f && (blended || (unlit && m < ratio * peak))) ? (uchar)R_MIXED
-                                                                                  : r;
+                                                                                   : r;
     reason[row + x] = r;
     if (cx)
         cx[row + x] = r != R_VALID ? NAN : cx[row + x];
@@ -346,10 +346,9 @@ inline void mixed_pixel(__global const float *mod, __global const float *mean,
 // The three horizontal neighbours of 16 pixels (B at p, A at q): `blended` and `unlit` as in
 // mixed_pixel, and the largest B into `peak`.
 __attribute__((always_inline)) inline void mixed3_16(__global const float *p,
-                                                     __global const float *q, float16 m,
-                                                     float16 a, float16 ra, float16 rm,
-                                                     float afloor, int16 *blended, int16 *unlit,
-                                                     float16 *peak) {
+                                                     __global const float *q, float16 m, float16 a,
+                                                     float16 ra, float16 rm, float afloor,
+                                                     int16 *blended, int16 *unlit, float16 *peak) {
     for (int d = -1; d <= 1; ++d) {
         const float16 an = fmax(vload16(0, q + d), afloor), bn = vload16(0, p + d);
         *blended |= isless(m * an, ra * bn);
