@@ -429,6 +429,21 @@ void wrong_calibration_fails_the_decode(void **) {
     const auto bad = nlohmann::json::parse(slurp(d + "/bad.report.json"));
     assert_true(bad["ray_gap_px"]["median"].get<double>() > 1.0);
     assert_true(bad.contains("error"));
+    // A set coding only the rows (no disparity on this rig): refused, naming the files.
+    r = run("patterns --method gray --axes y --projector 1280x720 --out " + d + "/paty");
+    assert_int_equal(r.rc, 0);
+    r = run("render --scene tests/scenes/board.json --patterns " + d + "/paty --out " + d +
+            "/framesy");
+    assert_int_equal(r.rc, 0);
+    r = run("decode --patterns " + d + "/paty --frames " + d + "/framesy --calib " + d +
+            "/right.yaml --out " + d + "/y");
+    std::printf("rows only: rc %d: %s", r.rc, r.err.c_str());
+    assert_true(r.rc != 0);
+    assert_true(r.err.find("paty/manifest.json") != std::string::npos);
+    assert_true(r.err.find("right.yaml") != std::string::npos);
+    assert_true(r.err.find("axis y") != std::string::npos);
+    assert_true(r.err.find('\n') == r.err.size() - 1);
+    assert_false(fs::exists(d + "/y"));
 }
 
 // 5. The standard rig has a horizontal baseline: the projector rows carry no disparity, so a

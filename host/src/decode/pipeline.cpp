@@ -30,7 +30,6 @@ int column_direction(const geometry::Calibration &c) {
 }
 } // namespace
 
-namespace {
 // Refuses (or warns about) a single coded axis that runs nearly along the epipolar lines: its
 // coordinate hardly changes with depth, so every decoding error becomes a huge depth error.
 void check_coded_axis(const patterns::PatternSet &set, const geometry::Calibration &calib,
@@ -62,6 +61,8 @@ void check_coded_axis(const patterns::PatternSet &set, const geometry::Calibrati
                              std::to_string(static_cast<int>(std::lround(1.0 / r.axis_disparity))) +
                              "x that of the best direction; axis " + other + " (or xy) is better");
 }
+
+namespace {
 
 double percentile(std::vector<float> &v, double q) {
     if (v.empty())
@@ -179,6 +180,15 @@ std::string run_decode_job(const DecodeJob &job) {
     const geometry::Calibration calib = geometry::load_calibration(job.calib_path);
     times.add("load_calibration", sw.elapsed_ms());
     sw.reset();
+    {
+        Reconstruction probe; // the same check reconstruct() makes, here to name the files
+        try {
+            check_coded_axis(set, calib, job.params, probe);
+        } catch (const Error &e) {
+            throw Error(job.patterns_dir + "/manifest.json (axes \"" + set.axes + "\") with " +
+                        job.calib_path + ": " + e.what());
+        }
+    }
     const int count = patterns::expected_frames(set, job.patterns_dir + "/manifest.json");
     const io::FrameStack frames = io::load_frames(job.frames_dir, count);
     times.add("load_frames", sw.elapsed_ms());

@@ -40,6 +40,12 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
                            const geometry::Calibration &calib, Device device,
                            DecodeParams params = {}, bool allow_misfit = false);
 
+// The coded-axis check of reconstruct(): sets r.axis_disparity, r.axis_mm_per_px and appends to
+// r.warnings; throws fringe::Error naming the axis when it carries less than
+// params.min_axis_disparity of the disparity (geometry::axis_sensitivity).
+void check_coded_axis(const patterns::PatternSet &set, const geometry::Calibration &calib,
+                      const DecodeParams &params, Reconstruction &r);
+
 struct DecodeJob {
     std::string patterns_dir, frames_dir, calib_path, out_dir;
     Device device = Device::Auto;
