@@ -227,8 +227,9 @@ void depth_threshold_scales_with_the_code_step(void **) {
 }
 
 // The filters on hand-made points. The depth limit is per pixel: a point 3 mm off the surface
-// goes where the limit is 1 mm and stays where it is 5 mm. Support: a lone point, a 3x3 and a
-// 4x4 island that join nothing go; a 5x5 island (25 >= speckle size 20) and a surface stay.
+// goes where the limit is 1 mm and stays where it is 5 mm. Support: lone points, a 3x3 and a
+// 4x4 island 20 mm off the surface go; a 5x5 island (25 >= speckle size 20), the surface, and
+// small speckles a few pixels from it at its depth stay.
 void support_rules_on_hand_made_points(void **) {
     cv::Mat pts(30, 40, CV_32FC3, cv::Scalar(NAN, NAN, NAN));
     cv::Mat reason(30, 40, CV_8U, cv::Scalar(decode::kShadow));
@@ -251,8 +252,14 @@ void support_rules_on_hand_made_points(void **) {
     decode::reject_depth_outliers(pts, reason, limit);
     assert_int_equal(reason.at<unsigned char>(4, 10), decode::kDepthOutlier);
     assert_int_equal(reason.at<unsigned char>(4, 30), decode::kValid);
-    const size_t gone = decode::reject_isolated(pts, reason, limit, 20);
-    assert_int_equal(gone, 1 + 9 + 16);
+    put(8, 12, 3, 3, 300.5f); // a speckle 2 px below the surface, at its depth: joined
+    put(34, 13, 2, 2, 300);   // a 2x2 speckle 3 px below it: joined
+    put(1, 11, 1, 1, 300);    // a lone point 1 px below it: no 8-neighbour, goes
+    const size_t gone = decode::reject_isolated(pts, reason, limit, 20, 4);
+    assert_int_equal(gone, 1 + 1 + 9 + 16);
+    assert_int_equal(reason.at<unsigned char>(13, 9), decode::kValid);
+    assert_int_equal(reason.at<unsigned char>(14, 35), decode::kValid);
+    assert_int_equal(reason.at<unsigned char>(11, 1), decode::kIsolated);
     assert_int_equal(reason.at<unsigned char>(20, 5), decode::kIsolated);
     assert_int_equal(reason.at<unsigned char>(21, 11), decode::kIsolated);
     assert_int_equal(reason.at<unsigned char>(23, 19), decode::kIsolated);

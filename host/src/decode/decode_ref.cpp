@@ -509,8 +509,8 @@ size_t reject_mixed_depth_edges(cv::Mat &points, const cv::Mat &modulation, cv::
     return rejected;
 }
 
-size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm,
-                       int speckle_size) {
+size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm, int speckle_size,
+                       int radius) {
     CV_Assert(points.type() == CV_32FC3 && limit_mm.type() == CV_32F &&
               limit_mm.size() == points.size() && reason.size() == points.size());
     const int w = points.cols, h = points.rows;
@@ -523,7 +523,8 @@ size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm
     };
     // Regions grown breadth-first; label 0: not yet visited.
     std::vector<int> label(n, 0);
-    std::vector<size_t> queue;
+    std::vector<size_t> queue, sizes;
+    std::vector<std::vector<size_t>> small;
     queue.reserve(1024);
     size_t rejected = 0;
     int next = 0;
@@ -551,14 +552,41 @@ size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm
                     queue.push_back(j);
                 }
         }
-        if (queue.size() >= static_cast<size_t>(std::max(speckle_size, 2)))
+        sizes.push_back(queue.size());
+        if (queue.size() < static_cast<size_t>(std::max(speckle_size, 2)))
+            small.push_back(queue);
+    }
+    // A small region stays when one of its points joins a point of a large region within
+    // `radius` pixels (the surface around it, across a gap of rejected pixels): depth within
+    // its limit times the distance in pixels. A lone point never stays.
+    auto large = [&](size_t i) {
+        return label[i] && sizes[static_cast<size_t>(label[i] - 1)] >=
+                               static_cast<size_t>(std::max(speckle_size, 2));
+    };
+    for (const auto &region : small) {
+        bool joined = false;
+        for (size_t k = 0; k < region.size() && !joined && region.size() > 1; ++k) {
+            const size_t i = region[k];
+            const int x = static_cast<int>(i % w), y = static_cast<int>(i / w);
+            const float zi = z(i), li = lim(i);
+            for (int dy = -radius; dy <= radius && !joined; ++dy)
+                for (int dx = -radius; dx <= radius && !joined; ++dx) {
+                    const int xx = x + dx, yy = y + dy;
+                    if (xx < 0 || yy < 0 || xx >= w || yy >= h)
+                        continue;
+                    const size_t j = static_cast<size_t>(yy) * w + static_cast<size_t>(xx);
+                    const float d = static_cast<float>(std::max(std::abs(dx), std::abs(dy)));
+                    joined = large(j) && std::fabs(z(j) - zi) <= li * d;
+                }
+        }
+        if (joined)
             continue;
-        for (size_t i : queue) {
+        for (size_t i : region) {
             const int x = static_cast<int>(i % w), y = static_cast<int>(i / w);
             points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
             reason.at<unsigned char>(y, x) = kIsolated;
         }
-        rejected += queue.size();
+        rejected += region.size();
     }
     return rejected;
 }

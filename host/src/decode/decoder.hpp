@@ -65,6 +65,7 @@ struct DecodeParams {
                                       // neighbours (reject_depth_outliers, the speckle regions)
     int speckle_size = 20;            // regions of fewer valid pixels, joined to nothing around
                                       // them, are rejected (kIsolated); lone points always are
+    int speckle_radius = 4;           // ... "around them": within this many pixels
     double ray_gap_units = 2.0;       // both axes: a point further than this x unit (projector
                                       // pixels) from its epipolar line is rejected (kRayGap)
     double ray_gap_fit_units = 1.0;   // both axes: a median gap above this x unit (and 0.5 px)
@@ -159,10 +160,13 @@ void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limi
 // printed edge on one surface has no depth edge, so it stays. Returns the number rejected.
 size_t reject_mixed_depth_edges(cv::Mat &points, const cv::Mat &modulation, cv::Mat &reason,
                                 const cv::Mat &limit_mm, float ratio);
-// Rejects points without support (kIsolated, NaN in `points`): the regions of valid points
-// connected through 8-neighbours whose depths differ by at most the larger of their two
-// `limit_mm` values, when smaller than `speckle_size` pixels; a lone point (no valid
-// 8-neighbour) always goes. Returns the number rejected.
-size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm, int speckle_size);
+// Rejects points without support (kIsolated, NaN in `points`). Regions: valid points connected
+// through 8-neighbours whose depths differ by at most the larger of their two `limit_mm` values.
+// A region smaller than `speckle_size` pixels goes unless one of its points joins a point of a
+// larger region within `radius` pixels (Chebyshev distance d, depth within its limit x d): the
+// surrounding surface, across a gap of rejected pixels. A lone point (no valid 8-neighbour)
+// always goes. Returns the number rejected.
+size_t reject_isolated(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm, int speckle_size,
+                       int radius);
 
 } // namespace fringe::decode

@@ -160,7 +160,7 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
     reject_mixed_depth_edges(r.points, r.decoded.modulation, reason, limit,
                              static_cast<float>(params.edge_contrast_ratio));
     reject_depth_outliers(r.points, reason, limit);
-    reject_isolated(r.points, reason, limit, params.speckle_size);
+    reject_isolated(r.points, reason, limit, params.speckle_size, params.speckle_radius);
     r.times.add("triangulate", sw.elapsed_ms());
     return r;
 }

@@ -491,7 +491,8 @@ FsiResult decode(const FsiSet &s, const Spectra &sp, const geometry::Calibration
         const cv::Mat limit(res.points.size(), CV_32F,
                             cv::Scalar(static_cast<float>(prm.outlier_mm)));
         decode::reject_depth_outliers(res.points, res.reason, limit);
-        decode::reject_isolated(res.points, res.reason, limit, prm.coarse.speckle_size);
+        decode::reject_isolated(res.points, res.reason, limit, prm.coarse.speckle_size,
+                                prm.coarse.speckle_radius);
     }
     for (int y = 0; y < Hc; ++y)
         for (int x = 0; x < Wc; ++x)
