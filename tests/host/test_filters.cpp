@@ -269,6 +269,70 @@ void support_rules_on_hand_made_points(void **) {
     assert_int_equal(reason.at<unsigned char>(4, 30), decode::kValid); // bridged by 5 mm
 }
 
+// The surface test on hand-made points: a steep plane (0.8 mm per pixel, far more than the
+// 0.3 mm limit between neighbours) and its border stay whole; a point 0.5 mm off it, a 4x4
+// cluster 3 mm off it (its 15 neighbours agree with it, too few of the 48 around it) and a
+// scatter of points that fits no plane go.
+void plane_test_keeps_slopes_and_drops_clusters(void **) {
+    cv::Mat pts(40, 60, CV_32FC3, cv::Scalar(NAN, NAN, NAN));
+    cv::Mat reason(40, 60, CV_8U, cv::Scalar(decode::kShadow));
+    for (int y = 0; y < 30; ++y)
+        for (int x = 0; x < 60; ++x) {
+            pts.at<cv::Vec3f>(y, x) = cv::Vec3f(float(x), float(y), 300.0f + 0.8f * x + 0.1f * y);
+            reason.at<unsigned char>(y, x) = decode::kValid;
+        }
+    const cv::Mat limit(40, 60, CV_32F, cv::Scalar(0.3f));
+    cv::Mat clean_pts = pts.clone(), clean_reason = reason.clone();
+    assert_int_equal(decode::reject_depth_outliers(clean_pts, clean_reason, limit, 3, 0.5), 0);
+    pts.at<cv::Vec3f>(10, 10)[2] += 0.5f;
+    for (int y = 12; y < 16; ++y)
+        for (int x = 30; x < 34; ++x)
+            pts.at<cv::Vec3f>(y, x)[2] += 3.0f;
+    cv::RNG rng(7); // rows 30..39: scattered depths
+    for (int y = 30; y < 40; ++y)
+        for (int x = 40; x < 60; ++x) {
+            pts.at<cv::Vec3f>(y, x) =
+                cv::Vec3f(float(x), float(y), 330.0f + rng.uniform(-5.f, 5.f));
+            reason.at<unsigned char>(y, x) = decode::kValid;
+        }
+    const size_t gone = decode::reject_depth_outliers(pts, reason, limit, 3, 0.5);
+    assert_int_equal(reason.at<unsigned char>(10, 10), decode::kDepthOutlier);
+    for (int y = 12; y < 16; ++y)
+        for (int x = 30; x < 34; ++x)
+            assert_int_equal(reason.at<unsigned char>(y, x), decode::kDepthOutlier);
+    size_t scatter = 0;
+    for (int y = 33; y < 40; ++y) // away from the plane's border
+        for (int x = 43; x < 60; ++x)
+            scatter += reason.at<unsigned char>(y, x) == decode::kDepthOutlier;
+    std::printf("plane test: %zu rejected, %zu of %d scattered points\n", gone, scatter, 7 * 17);
+    assert_true(scatter >= 7 * 17 * 9 / 10);
+    for (int y = 0; y < 28; ++y) // the plane, its border rows and columns included
+        for (int x = 0; x < 60; ++x) {
+            const bool bad = (y == 10 && x == 10) || (y >= 12 && y < 16 && x >= 30 && x < 34);
+            if (!bad && reason.at<unsigned char>(y, x) != decode::kValid)
+                fail_msg("plane point %d,%d rejected", x, y);
+        }
+}
+
+// The measured coordinate noise: a curved, sloped coordinate with noise of 0.2 px is measured
+// as 0.2 px within 10 %, and next to nothing without noise.
+void coordinate_noise_is_measured(void **) {
+    cv::Mat c(200, 300, CV_32F), clean(200, 300, CV_32F);
+    cv::RNG rng(3);
+    for (int y = 0; y < c.rows; ++y)
+        for (int x = 0; x < c.cols; ++x) {
+            clean.at<float>(y, x) = 1.5f * x + 0.002f * x * x + 0.3f * y;
+            c.at<float>(y, x) = clean.at<float>(y, x) + static_cast<float>(rng.gaussian(0.2));
+        }
+    const double s = decode::coordinate_noise(c, cv::Mat(), cv::Mat());
+    std::printf("coordinate noise: %.4f px (true 0.2)\n", s);
+    assert_true(std::fabs(s - 0.2) < 0.02);
+    // Without noise only the curvature's second difference (0.004 px) is left: 0.0024 px.
+    assert_true(decode::coordinate_noise(clean, cv::Mat(), cv::Mat()) < 0.003);
+    assert_true(
+        std::isnan(decode::coordinate_noise(c(cv::Rect(0, 0, 5, 5)), cv::Mat(), cv::Mat())));
+}
+
 // 3. A flat printed board loses < 0.5 % to the mixed-pixel test, psp and gray.
 void printed_edges_are_not_mixed_pixels(void **) {
     const render::Renderer &r = standard_board();
@@ -568,6 +632,8 @@ int main() {
         cmocka_unit_test(gross_errors_without_support_are_rejected),
         cmocka_unit_test(depth_threshold_scales_with_the_code_step),
         cmocka_unit_test(support_rules_on_hand_made_points),
+        cmocka_unit_test(plane_test_keeps_slopes_and_drops_clusters),
+        cmocka_unit_test(coordinate_noise_is_measured),
         cmocka_unit_test(printed_edges_are_not_mixed_pixels),
         cmocka_unit_test(mixed_pixel_rule_measures_contrast),
         cmocka_unit_test(crossed_codes_off_the_ray_are_rejected),

@@ -180,6 +180,11 @@ void decode_gives_the_relief(void **) {
     const double coverage = static_cast<double>(lit_valid) / std::max<size_t>(n_lit, 1);
     const double p1 = percentile(z, 0.01), p50 = percentile(z, 0.5), p99 = percentile(z, 0.99);
 
+    // The smoothness figures are taken on the lit relief: beyond it the frame shows a dim
+    // background surface at about 1.3 m seen at grazing incidence (the frame's left border),
+    // whose depth changes by ~15 mm per pixel and whose projector column runs backwards; it is
+    // a consistent surface, not noise, and the filters keep it (bounded by lit_valid below).
+    auto relief = [&](int y, int x) { return lit.at<unsigned char>(y, x) && valid(ref.r, y, x); };
     // Projector column along rows: the relief never folds, so it increases with the camera
     // column; neighbour jumps of more than 3 projector pixels (about 2 camera pixels of this rig)
     // are unwrapping errors.
@@ -187,7 +192,7 @@ void decode_gives_the_relief(void **) {
     for (int y = 0; y < H; ++y)
         for (int x = 0; x + 1 < W; ++x) {
             const float a = px.at<float>(y, x), b = px.at<float>(y, x + 1);
-            if (!valid(ref.r, y, x) || !valid(ref.r, y, x + 1))
+            if (!relief(y, x) || !relief(y, x + 1))
                 continue;
             ++pairs;
             decreasing += b < a - 0.5f;
@@ -196,20 +201,20 @@ void decode_gives_the_relief(void **) {
     size_t vpairs = 0, vjumps = 0;
     for (int y = 0; y + 1 < H; ++y)
         for (int x = 0; x < W; ++x) {
-            if (!valid(ref.r, y, x) || !valid(ref.r, y + 1, x))
+            if (!relief(y, x) || !relief(y + 1, x))
                 continue;
             ++vpairs;
             vjumps += std::fabs(px.at<float>(y + 1, x) - px.at<float>(y, x)) > 3.0f;
         }
 
-    // Gross outliers: a point more than 10 mm from the median of the valid points of its 7x7
-    // neighbourhood (the relief's steepest slopes change depth by well under 10 mm over 3
-    // pixels, about 1.2 mm at 0.73 m); isolated: fewer than 3 valid neighbours in that window.
+    // Gross outliers (on the relief): a point more than 10 mm from the median of the valid points
+    // of its 7x7 neighbourhood (the relief's steepest slopes change depth by well under 10 mm over
+    // 3 pixels, about 1.2 mm at 0.73 m); isolated: fewer than 3 valid neighbours in that window.
     size_t gross = 0, isolated = 0;
     std::vector<double> nb;
     for (int y = 0; y < H; ++y)
         for (int x = 0; x < W; ++x) {
-            if (!valid(ref.r, y, x))
+            if (!relief(y, x))
                 continue;
             nb.clear();
             for (int dy = -3; dy <= 3; ++dy)
@@ -248,8 +253,9 @@ void decode_gives_the_relief(void **) {
     std::printf("slmaster: projector column along rows: %zu of %zu pairs decrease by > 0.5 px, "
                 "%zu jump > 3 px; down columns %zu of %zu jump\n",
                 decreasing, pairs, jumps, vjumps, vpairs);
-    std::printf("slmaster: %zu points > 10 mm off their 7x7 median, %zu isolated\n", gross,
-                isolated);
+    std::printf("slmaster: on the relief %zu points > 10 mm off their 7x7 median, %zu isolated; "
+                "%zu valid points off the relief\n",
+                gross, isolated, n_valid - lit_valid);
     std::printf("slmaster: OpenCL (%s) vs C++: %zu pixels decided differently, max |dp| %.2e mm "
                 "over %zu; decode+triangulate %.0f ms (C++), %.0f ms (OpenCL)\n",
                 cl.r.device.c_str(), differ, worst, both, ref.ms, cl.ms);

@@ -63,6 +63,12 @@ int run(int argc, char **argv) {
         throw Error("--patterns, --frames, --calib and --out are required (see fringe decode "
                     "--help)");
     // Written aside and moved into place whole: a failure leaves no partial folder.
+    {
+        std::string final_dir = job.out_dir;
+        while (final_dir.size() > 1 && final_dir.back() == '/')
+            final_dir.pop_back();
+        job.report_aside = final_dir + ".report.json";
+    }
     fringe::io::OutputDir out(job.out_dir);
     job.out_dir = out.path();
     const std::string report = fringe::decode::run_decode_job(job);

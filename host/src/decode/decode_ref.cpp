@@ -633,36 +633,145 @@ double coordinate_unit(const PatternSet &set, const DecodeParams &p) {
     return p.phase_unit * finest;
 }
 
-void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm) {
+double coordinate_noise(const cv::Mat &proj_x, const cv::Mat &proj_y, const cv::Mat &valid) {
+    std::vector<float> d2;
+    auto gather = [&](const cv::Mat &c, bool rows) {
+        if (c.empty())
+            return;
+        CV_Assert(c.type() == CV_32F && (valid.empty() || valid.size() == c.size()));
+        const int dx = rows ? 1 : 0, dy = rows ? 0 : 1;
+        for (int y = dy; y + dy < c.rows; ++y)
+            for (int x = dx; x + dx < c.cols; ++x) {
+                if (!valid.empty() && !valid.at<unsigned char>(y, x))
+                    continue;
+                const float a = c.at<float>(y - dy, x - dx), b = c.at<float>(y, x),
+                            e = c.at<float>(y + dy, x + dx);
+                if (std::isfinite(a) && std::isfinite(b) && std::isfinite(e))
+                    d2.push_back(std::fabs(a - 2 * b + e));
+            }
+    };
+    gather(proj_x, true);
+    gather(proj_y, false);
+    if (d2.size() < 100)
+        return kNaN;
+    const auto mid = d2.begin() + static_cast<std::ptrdiff_t>(d2.size() / 2);
+    std::nth_element(d2.begin(), mid, d2.end());
+    return 1.4826 * static_cast<double>(*mid) / std::sqrt(6.0);
+}
+
+size_t reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm, int radius,
+                             double support) {
     CV_Assert(points.type() == CV_32FC3 && limit_mm.type() == CV_32F &&
-              limit_mm.size() == points.size() && reason.size() == points.size());
+              limit_mm.size() == points.size() && reason.size() == points.size() && radius >= 1);
     const cv::Mat src = points.clone();
+    const int side = 2 * radius + 1;
+    std::vector<float> nx, ny, nz, nl, sorted;
+    nx.reserve(static_cast<size_t>(side * side));
+    ny.reserve(nx.capacity());
+    nz.reserve(nx.capacity());
+    size_t rejected = 0;
     for (int y = 0; y < src.rows; ++y)
         for (int x = 0; x < src.cols; ++x) {
-            const cv::Vec3f c = src.at<cv::Vec3f>(y, x);
-            if (!std::isfinite(c[2]))
+            const float z0 = src.at<cv::Vec3f>(y, x)[2];
+            if (!std::isfinite(z0))
                 continue;
-            const float lim = limit_mm.at<float>(y, x);
-            int neighbours = 0, close = 0;
-            for (int dy = -1; dy <= 1; ++dy)
-                for (int dx = -1; dx <= 1; ++dx) {
-                    const int yy = y + dy, xx = x + dx;
-                    if ((!dx && !dy) || yy < 0 || xx < 0 || yy >= src.rows || xx >= src.cols)
+            nx.clear();
+            ny.clear();
+            nz.clear();
+            nl.clear();
+            for (int dy = -radius; dy <= radius; ++dy) {
+                const int yy = y + dy;
+                if (yy < 0 || yy >= src.rows)
+                    continue;
+                const cv::Vec3f *row = src.ptr<cv::Vec3f>(yy);
+                for (int dx = -radius; dx <= radius; ++dx) {
+                    const int xx = x + dx;
+                    if ((!dx && !dy) || xx < 0 || xx >= src.cols || !std::isfinite(row[xx][2]))
                         continue;
-                    const cv::Vec3f n = src.at<cv::Vec3f>(yy, xx);
-                    if (!std::isfinite(n[2]))
-                        continue;
-                    ++neighbours;
-                    close += std::fabs(n[2] - c[2]) <= lim;
+                    nx.push_back(static_cast<float>(dx));
+                    ny.push_back(static_cast<float>(dy));
+                    nz.push_back(row[xx][2]);
+                    nl.push_back(limit_mm.at<float>(yy, xx));
                 }
-            // One of an isolated pair (two mixed pixels side by side at a depth edge agree with
-            // each other and with nothing else): with three or more valid neighbours, a point
-            // needs two within the limit. Lone points are reject_isolated()'s.
-            if (neighbours > 0 && close < (neighbours >= 3 ? 2 : 1)) {
+            }
+            if (nz.size() < 6)
+                continue;
+            // The limit where the surface is: a wrong point's own limit follows its wrong depth
+            // (the depth of a unit grows with the distance), so the neighbours' median caps it.
+            const auto lmid = nl.begin() + static_cast<std::ptrdiff_t>(nl.size() / 2);
+            std::nth_element(nl.begin(), lmid, nl.end());
+            const float own = limit_mm.at<float>(y, x);
+            const float lim = std::isfinite(own) ? std::fmin(own, *lmid) : *lmid;
+            // A robust start: the slopes are the medians of the differences between horizontal
+            // and vertical neighbours in the window, the offset the median of what is left
+            // (wrong points, less than half, do not move a median); then least squares twice on
+            // the neighbours within the limit of the plane.
+            auto median = [&](std::vector<float> &v) {
+                const auto m = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
+                std::nth_element(v.begin(), m, v.end());
+                return static_cast<double>(*m);
+            };
+            auto at = [&](int dx, int dy) {
+                const int xx = x + dx, yy = y + dy;
+                if ((!dx && !dy) || xx < 0 || yy < 0 || xx >= src.cols || yy >= src.rows)
+                    return kNaN;
+                return src.at<cv::Vec3f>(yy, xx)[2];
+            };
+            double a, b = 0, c = 0;
+            for (int axis = 0; axis < 2; ++axis) {
+                sorted.clear();
+                for (int v = -radius; v <= radius; ++v)
+                    for (int u = -radius; u < radius; ++u) {
+                        const float z1 = axis ? at(v, u) : at(u, v);
+                        const float z2 = axis ? at(v, u + 1) : at(u + 1, v);
+                        if (std::isfinite(z1) && std::isfinite(z2))
+                            sorted.push_back(z2 - z1);
+                    }
+                if (!sorted.empty())
+                    (axis ? c : b) = median(sorted);
+            }
+            sorted.clear();
+            for (size_t k = 0; k < nz.size(); ++k)
+                sorted.push_back(static_cast<float>(nz[k] - b * nx[k] - c * ny[k]));
+            a = median(sorted);
+            for (int pass = 0; pass < 3; ++pass) {
+                const double band = lim;
+                double s = 0, sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0, sz = 0, sxz = 0, syz = 0;
+                for (size_t k = 0; k < nz.size(); ++k) {
+                    const double u = nx[k], v = ny[k], w = nz[k];
+                    if (!(std::fabs(w - (a + b * u + c * v)) <= band))
+                        continue;
+                    s += 1;
+                    sx += u;
+                    sy += v;
+                    sxx += u * u;
+                    syy += v * v;
+                    sxy += u * v;
+                    sz += w;
+                    sxz += u * w;
+                    syz += v * w;
+                }
+                if (s < 3)
+                    break;
+                const cv::Matx33d m(s, sx, sy, sx, sxx, sxy, sy, sxy, syy);
+                cv::Vec3d sol;
+                if (!cv::solve(m, cv::Vec3d(sz, sxz, syz), sol, cv::DECOMP_LU))
+                    break; // collinear neighbours: keep the last plane
+                a = sol[0];
+                b = sol[1];
+                c = sol[2];
+            }
+            size_t on = 0;
+            for (size_t k = 0; k < nz.size(); ++k)
+                on += std::fabs(nz[k] - (a + b * nx[k] + c * ny[k])) <= lim;
+            if (std::fabs(z0 - a) > lim ||
+                static_cast<double>(on) < support * static_cast<double>(nz.size())) {
                 points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
                 reason.at<unsigned char>(y, x) = kDepthOutlier;
+                ++rejected;
             }
         }
+    return rejected;
 }
 
 size_t reject_mixed_depth_edges(cv::Mat &points, const cv::Mat &modulation, cv::Mat &reason,

@@ -65,28 +65,43 @@ struct DecodeParams {
     // Depth thresholds scale with the depth of one coordinate unit at each pixel:
     //   step_mm = |dz/dc| x unit, |dz/dc| from the triangulation (mm per projector pixel along
     //   the coded coordinate, or along the epipolar line with both axes), unit = one Gray code
-    //   step (GrayBlock::unit) for gray, phase_unit x the finest period for the phase methods.
-    double phase_unit = 1.0 / 16;     // phase methods: one coordinate unit, fraction of the finest
-                                      // period (1 px for the default 16 px period)
-    double outlier_steps = 2.0;       // depth filter: a jump above this x step_mm separates
-                                      // neighbours (reject_depth_outliers, the speckle regions)
-    int speckle_size = 20;            // regions of fewer valid pixels, joined to nothing around
-                                      // them, are rejected (kIsolated); lone points always are
-    int speckle_radius = 4;           // ... "around them": within this many pixels
-    double ray_gap_units = 2.0;       // both axes: a point further than this x unit (projector
-                                      // pixels) from its epipolar line is rejected (kRayGap)
-    double ray_gap_fit_units = 1.0;   // both axes: a median gap above this x unit (and 0.5 px)
-                                      // means the calibration does not fit the frames: the
-                                      // decode fails
-    double min_axis_disparity = 0.1;  // one axis coded: refuse when the coordinate carries less
-                                      // than this fraction of the disparity (cosine of its angle
-                                      // to the epipolar line at the image centre)
+    //   step (GrayBlock::unit) for gray; for the phase methods phase_noise_sigmas x the measured
+    //   noise of the decoded coordinate (coordinate_noise), at least phase_unit x the finest
+    //   period.
+    double phase_unit = 1.0 / 256;   // phase methods: the smallest coordinate unit, fraction of the
+                                     // finest period (a noiseless render measures no noise)
+    double phase_noise_sigmas = 3.0; // phase methods: one coordinate unit in standard deviations
+                                     // of the measured coordinate noise
+    double outlier_steps = 2.0;      // depth filter: a point further than this x step_mm from
+                                     // the plane of its neighbours is an outlier; a jump above
+                                     // it separates neighbours (the speckle regions)
+    int outlier_radius = 3;          // ... the neighbours: the (2r+1)^2 window around the point
+    double outlier_support = 0.5;    // ... and at least this fraction of them must lie on that
+                                     // plane (a surface, not a scatter of wrong points)
+    int speckle_size = 20;           // regions of fewer valid pixels, joined to nothing around
+                                     // them, are rejected (kIsolated); lone points always are
+    int speckle_radius = 4;          // ... "around them": within this many pixels
+    double ray_gap_units = 2.0;      // both axes: a point further than this x unit (projector
+                                     // pixels) from its epipolar line is rejected (kRayGap)
+    double ray_gap_fit_units = 1.0;  // both axes: a median gap above this x unit (and 0.5 px)
+                                     // means the calibration does not fit the frames: the
+                                     // decode fails
+    double min_axis_disparity = 0.1; // one axis coded: refuse when the coordinate carries less
+                                     // than this fraction of the disparity (cosine of its angle
+                                     // to the epipolar line at the image centre)
     double warn_axis_disparity = 0.5; // ... and warn below this fraction
 };
 
 // One coordinate unit of the set, projector pixels: the Gray step (the largest block unit) for
-// gray; phase_unit x the finest period (or the FTP carrier period) for the phase methods.
+// gray; phase_unit x the finest period (or the FTP carrier period) for the phase methods (the
+// floor: reconstruct() raises it to phase_noise_sigmas x coordinate_noise()).
 double coordinate_unit(const patterns::PatternSet &set, const DecodeParams &params);
+// The noise of a decoded coordinate (projector pixels, one standard deviation), measured on the
+// scan itself: the median absolute second difference along camera rows (proj_x) or columns
+// (proj_y) over the pixels where `valid` (CV_8U, or empty: where the coordinate is finite),
+// scaled to a standard deviation (1.4826 / sqrt(6): a smooth surface's slope cancels, its
+// curvature is negligible over three pixels, depth edges are outvoted). NaN below 100 samples.
+double coordinate_noise(const cv::Mat &proj_x, const cv::Mat &proj_y, const cv::Mat &valid);
 
 struct DecodeResult {
     cv::Mat proj_x, proj_y; // CV_32F projector coordinates, NaN where invalid (empty if the
@@ -175,11 +190,15 @@ void ftp_decode(const patterns::PatternSet &set, const io::FrameStack &frames,
 void mixed_pixels_reference(const cv::Mat &modulation, const cv::Mat &mean, float ratio,
                             float a_floor, cv::Mat &reason, cv::Mat &proj_x, cv::Mat &proj_y);
 
-// Rejects points whose depth jumps by more than `limit_mm` (CV_32F per pixel, the centre
-// pixel's limit is used) to all of their valid 8-neighbours, or (with three or more valid
-// neighbours) to all but one of them, so that isolated pairs go too; sets reason kDepthOutlier
-// and NaN in `points` (CV_32FC3).
-void reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm);
+// Rejects points that do not lie on the surface of their neighbours: the plane fitted (least
+// squares, twice refitted to the neighbours within the limit of it) to the valid points of the
+// (2 radius + 1)^2 window around the point, without the point. The point goes (kDepthOutlier,
+// NaN in `points`, CV_32FC3) when its depth is further than its `limit_mm` (CV_32F per pixel)
+// from that plane, or when fewer than `support` of its neighbours lie within the limit of the
+// plane (no surface there, a scatter of wrong points supporting each other). Points with fewer
+// than 6 valid neighbours are left to reject_isolated(). Returns the number rejected.
+size_t reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm,
+                             int radius = 3, double support = 0.5);
 // The mixed-pixel test of the triangulated points: a valid point at a depth edge (a valid
 // 8-neighbour more than `limit_mm`, the point's own, CV_32F per pixel, away in depth) whose
 // modulation B is below `ratio` times the largest B of its 3x3 neighbourhood becomes

@@ -92,6 +92,14 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
     r.unit_px = coordinate_unit(set, params);
     core::Stopwatch sw;
     r.decoded = decode(set, frames, params, device, &r.device);
+    if (set.method != patterns::Method::Gray) {
+        // The phase methods' unit: what the decoded coordinate's own noise says, not less than
+        // the floor (a noiseless render).
+        r.coordinate_noise_px =
+            coordinate_noise(r.decoded.proj_x, r.decoded.proj_y, r.decoded.reason == kValid);
+        if (std::isfinite(r.coordinate_noise_px))
+            r.unit_px = std::max(r.unit_px, params.phase_noise_sigmas * r.coordinate_noise_px);
+    }
     r.times.add("decode", sw.elapsed_ms());
     sw.reset();
     geometry::Triangulator tri(calib);
@@ -104,7 +112,9 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
     std::vector<float> gaps;
     if (both)
         gaps.reserve(static_cast<size_t>(reason.total()));
-    const float gap_limit = static_cast<float>(params.ray_gap_units * r.unit_px);
+    // Off-ray distances measure the calibration, not the coordinate noise: at least 1 px units.
+    const double gap_unit = std::max(r.unit_px, 1.0);
+    const float gap_limit = static_cast<float>(params.ray_gap_units * gap_unit);
     for (int y = 0; y < reason.rows; ++y)
         for (int x = 0; x < reason.cols; ++x) {
             auto &pt = r.points.at<cv::Vec3f>(y, x);
@@ -129,7 +139,7 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
     if (both) {
         r.ray_gap_median = percentile(gaps, 0.5);
         r.ray_gap_p95 = percentile(gaps, 0.95);
-        r.ray_gap_fit_limit = std::max(0.5, params.ray_gap_fit_units * r.unit_px);
+        r.ray_gap_fit_limit = std::max(0.5, params.ray_gap_fit_units * gap_unit);
         if (r.ray_gap_median > r.ray_gap_fit_limit) {
             char msg[400];
             std::snprintf(msg, sizeof msg,
@@ -142,25 +152,35 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
                 throw Error(r.fit_error);
         }
     }
-    // Depth thresholds: outlier_steps x the depth of one coordinate unit at each point.
+    // Depth thresholds: outlier_steps x the depth of one coordinate unit at each point, for the
+    // distance from the surface of the neighbours (reject_depth_outliers). Jumps between
+    // neighbours (depth edges, regions) are measured in at least whole projector pixels: on any
+    // surface that is not square to the camera, neighbouring camera pixels see projector
+    // coordinates about a pixel apart, so a smaller jump limit would cut tilted surfaces apart.
     cv::Mat limit = tri.depth_per_projector_pixel(r.points, !r.decoded.proj_x.empty(),
                                                   !r.decoded.proj_y.empty());
     std::vector<float> steps;
     steps.reserve(static_cast<size_t>(limit.total()));
+    cv::Mat jump(limit.size(), CV_32F);
+    const float per_unit = static_cast<float>(r.unit_px);
+    const float steps_k = static_cast<float>(params.outlier_steps);
+    const float jump_unit = static_cast<float>(std::max(r.unit_px, 1.0));
     for (int y = 0; y < limit.rows; ++y) {
         auto *l = limit.ptr<float>(y);
+        auto *j = jump.ptr<float>(y);
         for (int x = 0; x < limit.cols; ++x) {
-            l[x] *= static_cast<float>(r.unit_px);
-            if (std::isfinite(l[x]))
-                steps.push_back(l[x]);
-            l[x] *= static_cast<float>(params.outlier_steps);
+            const float mm_per_px = l[x];
+            if (std::isfinite(mm_per_px))
+                steps.push_back(mm_per_px * per_unit);
+            l[x] = steps_k * per_unit * mm_per_px;
+            j[x] = steps_k * jump_unit * mm_per_px;
         }
     }
     r.step_mm = percentile(steps, 0.5);
-    reject_mixed_depth_edges(r.points, r.decoded.modulation, reason, limit,
+    reject_mixed_depth_edges(r.points, r.decoded.modulation, reason, jump,
                              static_cast<float>(params.edge_contrast_ratio));
-    reject_depth_outliers(r.points, reason, limit);
-    reject_isolated(r.points, reason, limit, params.speckle_size, params.speckle_radius);
+    reject_depth_outliers(r.points, reason, limit, params.outlier_radius, params.outlier_support);
+    reject_isolated(r.points, reason, jump, params.speckle_size, params.speckle_radius);
     r.times.add("triangulate", sw.elapsed_ms());
     return r;
 }
@@ -213,6 +233,7 @@ std::string run_decode_job(const DecodeJob &job) {
         {"width", frames.size().width}, {"height", frames.size().height}, {"bits", frames.bits}};
     rep["frames"] = count;
     rep["coordinate_unit_px"] = r.unit_px;
+    rep["coordinate_noise_px"] = number_or_null(r.coordinate_noise_px);
     rep["depth_step_mm"] = number_or_null(r.step_mm);
     rep["coded_axis"] = {{"disparity_fraction", r.axis_disparity},
                          {"depth_per_pixel_mm", number_or_null(r.axis_mm_per_px)}};
@@ -234,10 +255,13 @@ std::string run_decode_job(const DecodeJob &job) {
 
     if (!r.fit_error.empty()) {
         // No output folder: the report goes beside it, for the record.
-        std::string aside = job.out_dir;
-        while (aside.size() > 1 && aside.back() == '/')
-            aside.pop_back();
-        aside += ".report.json";
+        std::string aside = job.report_aside;
+        if (aside.empty()) {
+            aside = job.out_dir;
+            while (aside.size() > 1 && aside.back() == '/')
+                aside.pop_back();
+            aside += ".report.json";
+        }
         rep["error"] = r.fit_error;
         rep["point_count"] = 0;
         rep["depth_range_mm"] = nullptr;

@@ -17,7 +17,9 @@ struct Reconstruction {
     cv::Mat points; // CV_32FC3 camera frame, mm; NaN where decoded.reason != kValid
     core::StageTimes times;
     std::string device;
-    double unit_px = 0;   // coordinate_unit() of the set
+    double unit_px = 0; // one coordinate unit: coordinate_unit() of the set, for the phase
+                        // methods at least phase_noise_sigmas x coordinate_noise_px
+    double coordinate_noise_px = NAN; // phase methods: coordinate_noise() of the decode
     double step_mm = NAN; // median depth of one coordinate unit over the points (NaN: none)
     // Coded axis at the image centre (geometry::axis_sensitivity): fraction of the disparity
     // it carries (1 with both axes) and its depth per projector pixel (mm).
@@ -48,6 +50,9 @@ void check_coded_axis(const patterns::PatternSet &set, const geometry::Calibrati
 
 struct DecodeJob {
     std::string patterns_dir, frames_dir, calib_path, out_dir;
+    // Where the report goes when the calibration does not fit (no OUT is made); empty:
+    // OUT.report.json. Set it when out_dir is a temporary name that is renamed on success.
+    std::string report_aside;
     Device device = Device::Auto;
     DecodeParams params;
 };
