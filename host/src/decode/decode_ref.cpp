@@ -734,37 +734,46 @@ size_t reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &li
             for (size_t k = 0; k < nz.size(); ++k)
                 sorted.push_back(static_cast<float>(nz[k] - b * nx[k] - c * ny[k]));
             a = median(sorted);
+            // Then least squares on the neighbours within the limit of the model: a plane, then
+            // twice a quadric (a curved surface: a sphere's limb is not a plane over 7x7 pixels).
+            double q[6] = {a, b, c, 0, 0, 0};
+            auto model = [&](double u, double v) {
+                return q[0] + q[1] * u + q[2] * v + q[3] * u * u + q[4] * u * v + q[5] * v * v;
+            };
             for (int pass = 0; pass < 3; ++pass) {
-                const double band = lim;
-                double s = 0, sx = 0, sy = 0, sxx = 0, syy = 0, sxy = 0, sz = 0, sxz = 0, syz = 0;
-                for (size_t k = 0; k < nz.size(); ++k) {
-                    const double u = nx[k], v = ny[k], w = nz[k];
-                    if (!(std::fabs(w - (a + b * u + c * v)) <= band))
+                const int np = pass == 0 ? 3 : 6;
+                cv::Matx66d m = cv::Matx66d::zeros();
+                cv::Vec6d rhs = cv::Vec6d::all(0);
+                int used = 0;
+                for (size_t n = 0; n < nz.size(); ++n) {
+                    const double u = nx[n], v = ny[n], w = nz[n];
+                    if (!(std::fabs(w - model(u, v)) <= lim))
                         continue;
-                    s += 1;
-                    sx += u;
-                    sy += v;
-                    sxx += u * u;
-                    syy += v * v;
-                    sxy += u * v;
-                    sz += w;
-                    sxz += u * w;
-                    syz += v * w;
+                    const double f[6] = {1, u, v, u * u, u * v, v * v};
+                    for (int r = 0; r < np; ++r) {
+                        rhs[r] += f[r] * w;
+                        for (int cc = 0; cc < np; ++cc)
+                            m(r, cc) += f[r] * f[cc];
+                    }
+                    ++used;
                 }
-                if (s < 3)
-                    break;
-                const cv::Matx33d m(s, sx, sy, sx, sxx, sxy, sy, sxy, syy);
-                cv::Vec3d sol;
-                if (!cv::solve(m, cv::Vec3d(sz, sxz, syz), sol, cv::DECOMP_LU))
-                    break; // collinear neighbours: keep the last plane
-                a = sol[0];
-                b = sol[1];
-                c = sol[2];
+                if (used < 2 * np)
+                    break; // too few to fit: keep the last model
+                cv::Mat mm(np, np, CV_64F), rr(np, 1, CV_64F), sol;
+                for (int r = 0; r < np; ++r) {
+                    rr.at<double>(r) = rhs[r];
+                    for (int cc = 0; cc < np; ++cc)
+                        mm.at<double>(r, cc) = m(r, cc);
+                }
+                if (!cv::solve(mm, rr, sol, cv::DECOMP_LU))
+                    break; // degenerate neighbours (a line): keep the last model
+                for (int r = 0; r < 6; ++r)
+                    q[r] = r < np ? sol.at<double>(r) : 0.0;
             }
             size_t on = 0;
-            for (size_t k = 0; k < nz.size(); ++k)
-                on += std::fabs(nz[k] - (a + b * nx[k] + c * ny[k])) <= lim;
-            if (std::fabs(z0 - a) > lim ||
+            for (size_t n = 0; n < nz.size(); ++n)
+                on += std::fabs(nz[n] - model(nx[n], ny[n])) <= lim;
+            if (std::fabs(z0 - q[0]) > lim ||
                 static_cast<double>(on) < support * static_cast<double>(nz.size())) {
                 points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
                 reason.at<unsigned char>(y, x) = kDepthOutlier;

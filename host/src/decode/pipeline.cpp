@@ -165,6 +165,20 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
     const float per_unit = static_cast<float>(r.unit_px);
     const float steps_k = static_cast<float>(params.outlier_steps);
     const float jump_unit = static_cast<float>(std::max(r.unit_px, 1.0));
+    // The phase noise of a pixel goes as 1 / B: the unit (measured over the scan) is scaled by
+    // the median B over the pixel's own, within [1/2, 8] (a sphere's limb, dim and blurred,
+    // is noisier than the scan's median pixel).
+    const bool phase = set.method != patterns::Method::Gray && !r.decoded.modulation.empty();
+    float b_median = 0;
+    if (phase) {
+        std::vector<float> bs;
+        bs.reserve(static_cast<size_t>(reason.total()));
+        for (int y = 0; y < reason.rows; ++y)
+            for (int x = 0; x < reason.cols; ++x)
+                if (reason.at<unsigned char>(y, x) == kValid)
+                    bs.push_back(r.decoded.modulation.at<float>(y, x));
+        b_median = static_cast<float>(percentile(bs, 0.5));
+    }
     for (int y = 0; y < limit.rows; ++y) {
         auto *l = limit.ptr<float>(y);
         auto *j = jump.ptr<float>(y);
@@ -172,7 +186,12 @@ Reconstruction reconstruct(const patterns::PatternSet &set, const io::FrameStack
             const float mm_per_px = l[x];
             if (std::isfinite(mm_per_px))
                 steps.push_back(mm_per_px * per_unit);
-            l[x] = steps_k * per_unit * mm_per_px;
+            float noise = 1.0f;
+            if (phase && b_median > 0) {
+                const float b = r.decoded.modulation.at<float>(y, x);
+                noise = b > 0 ? std::fmin(4.0f, std::fmax(0.5f, b_median / b)) : 4.0f;
+            }
+            l[x] = steps_k * per_unit * noise * mm_per_px;
             j[x] = steps_k * jump_unit * mm_per_px;
         }
     }
