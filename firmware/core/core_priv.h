@@ -159,6 +159,8 @@ void core_send_log(uint8_t level, proto_status_t code, const char *text, uint32_
 
 /* cmd.c */
 void core_cmd_handle(const proto_header_t *h, const uint8_t *payload);
+/* True for a request the device refuses with BUSY while a run is active (its table entry). */
+bool core_cmd_idle_only(uint8_t type);
 
 /* seq.c */
 proto_status_t core_seq_validate(uint16_t *detail);

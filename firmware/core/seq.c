@@ -26,14 +26,8 @@ static uint64_t min_period_us(const proto_step_t *s) {
 proto_status_t core_seq_validate(uint16_t *detail) {
     const proto_config_t *c = &g_core.cfg;
     *detail = 0;
-    if (g_core.step_count == 0)
-        return PROTO_ERR_SEQ_EMPTY;
-    if (g_core.step_count > CORE_MAX_STEPS)
-        return PROTO_ERR_SEQ_TOO_LONG;
-    if (g_core.mode != PROTO_MODE_MASTER && g_core.mode != PROTO_MODE_SLAVE) {
-        *detail = 2; /* the mode field of SEQ_BEGIN */
-        return PROTO_ERR_MODE;
-    }
+    /* SEQ_BEGIN took step_count (1..CORE_MAX_STEPS) and the mode, and the payload checks took
+     * every step's flags (no reserved bit): only what depends on the configuration is left. */
     /* The delay after PROJ_VSYNC must leave the timer enough notice to place CAM_TRIG exactly. */
     bool any_vsync = g_core.mode == PROTO_MODE_SLAVE;
     for (uint16_t i = 0; i < g_core.step_count; i++)
@@ -52,8 +46,6 @@ proto_status_t core_seq_validate(uint16_t *detail) {
     for (uint16_t i = 0; i < g_core.step_count; i++) {
         const proto_step_t *s = &g_core.steps[i];
         *detail = i;
-        if (s->flags & (uint16_t)~PROTO_STEP_FLAGS_MASK)
-            return PROTO_ERR_STEP_FLAGS;
         if (s->flags == 0)
             return PROTO_ERR_STEP_FLAGS; /* a step that does nothing is a mistake */
         if (g_core.mode == PROTO_MODE_SLAVE &&

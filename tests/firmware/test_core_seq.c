@@ -222,6 +222,86 @@ static void test_new_begin_discards_committed(void **state) {
     expect(fake_call(PROTO_MSG_START, NULL, 0), PROTO_ERR_NOT_READY, 0);
 }
 
+/* A valid payload of each request type (what the list's check accepts). */
+static size_t valid_payload(uint8_t type, uint8_t *buf, size_t cap) {
+    size_t n = 0;
+    switch (type) {
+        case PROTO_MSG_HELLO: {
+            proto_hello_t m = {.host_max_payload = PROTO_MAX_PAYLOAD};
+            assert_int_equal(proto_hello_encode(&m, buf, cap, &n), PROTO_OK);
+            break;
+        }
+        case PROTO_MSG_PING: {
+            proto_ping_t m = {.token = 7};
+            assert_int_equal(proto_ping_encode(&m, buf, cap, &n), PROTO_OK);
+            break;
+        }
+        case PROTO_MSG_SEQ_BEGIN: {
+            proto_seq_begin_t m = {.step_count = 4, .mode = PROTO_MODE_MASTER, .loop_count = 1};
+            assert_int_equal(proto_seq_begin_encode(&m, buf, cap, &n), PROTO_OK);
+            break;
+        }
+        case PROTO_MSG_SEQ_CHUNK:
+            assert_int_equal(proto_seq_chunk_encode(0, steps, 1, buf, cap, &n), PROTO_OK);
+            break;
+        case PROTO_MSG_SEQ_COMMIT: {
+            proto_seq_commit_t m = {.steps_crc = 0};
+            assert_int_equal(proto_seq_commit_encode(&m, buf, cap, &n), PROTO_OK);
+            break;
+        }
+        case PROTO_MSG_CONFIG_SET: {
+            proto_config_t c = fake_default_config();
+            assert_int_equal(proto_config_encode(&c, buf, cap, &n), PROTO_OK);
+            break;
+        }
+        case PROTO_MSG_REBOOT_BOOT: {
+            proto_reboot_t m = {.key = PROTO_REBOOT_KEY};
+            assert_int_equal(proto_reboot_encode(&m, buf, cap, &n), PROTO_OK);
+            break;
+        }
+        default:
+            break; /* START, STOP, STATUS, CONFIG_GET: no payload */
+    }
+    return n;
+}
+
+/* While a run is active, exactly the requests whose table entry says "idle only" are refused
+ * with BUSY (and change nothing); every other request is answered as usual. */
+static void test_busy_preconditions_from_the_table(void **state) {
+    (void)state;
+    const uint8_t idle_only[] = {PROTO_MSG_SEQ_BEGIN, PROTO_MSG_SEQ_CHUNK,  PROTO_MSG_SEQ_COMMIT,
+                                 PROTO_MSG_START,     PROTO_MSG_CONFIG_SET, PROTO_MSG_REBOOT_BOOT};
+    expect(fake_upload(steps, 10, PROTO_MODE_MASTER, 0, 0), PROTO_OK, 0);
+    expect(fake_call(PROTO_MSG_START, NULL, 0), PROTO_OK, 0);
+    size_t count = 0;
+    const proto_msg_info_t *table = proto_msg_table(&count);
+    unsigned requests = 0, refused = 0;
+    for (size_t i = 0; i < count; i++) {
+        uint8_t type = table[i].type;
+        if (table[i].dir != PROTO_DIR_REQUEST || type == PROTO_MSG_STOP)
+            continue;
+        requests++;
+        bool listed = memchr(idle_only, type, sizeof idle_only) != NULL;
+        assert_int_equal(core_cmd_idle_only(type), listed);
+        uint8_t buf[PROTO_MAX_PAYLOAD];
+        size_t n = valid_payload(type, buf, sizeof buf);
+        proto_result_t r = fake_call(type, n ? buf : NULL, n);
+        if (listed) {
+            expect(r, PROTO_ERR_BUSY, 0);
+            refused++;
+        } else {
+            expect(r, PROTO_OK, 0);
+        }
+        assert_int_equal(g_core.state, PROTO_STATE_RUNNING);
+    }
+    assert_int_equal(requests, 10);
+    assert_int_equal(refused, sizeof idle_only);
+    assert_int_equal(fake.bootloader_entries, 0);
+    assert_int_equal(fake_status().step_count, 10);
+    expect(fake_call(PROTO_MSG_STOP, NULL, 0), PROTO_OK, 0);
+    assert_int_equal(g_core.state, PROTO_STATE_ARMED);
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test_setup(test_valid_upload_arms, setup),
@@ -246,6 +326,7 @@ int main(void) {
         cmocka_unit_test_setup(test_start_rules, setup),
         cmocka_unit_test_setup(test_start_revalidates_after_config_change, setup),
         cmocka_unit_test_setup(test_new_begin_discards_committed, setup),
+        cmocka_unit_test_setup(test_busy_preconditions_from_the_table, setup),
     };
     return cmocka_run_group_tests_name("firmware core: sequence validation", tests, NULL, NULL);
 }
