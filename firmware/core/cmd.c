@@ -143,21 +143,14 @@ static cmd_result_t on_SEQ_BEGIN(const cmd_request_t *req) {
     VERIFY(b->step_count != 0, PROTO_ERR_SEQ_EMPTY, 0);
     VERIFY(b->step_count <= CORE_MAX_STEPS, PROTO_ERR_SEQ_TOO_LONG, CORE_MAX_STEPS);
     /* A new upload replaces the committed sequence (and acknowledges a fault). */
-    g_core.step_count = b->step_count;
-    g_core.mode = b->mode;
-    g_core.loop_count = b->loop_count;
-    g_core.slave_delay_us = b->slave_delay_us;
-    g_core.uploading = true;
-    g_core.committed = false;
-    g_core.upload_next = 0;
-    g_core.state = PROTO_STATE_IDLE;
+    core_seq_begin(b);
     return CMD_OK;
 }
 static const cmd_t cmd_SEQ_BEGIN = {true, decode_seq_begin, on_SEQ_BEGIN, NULL};
 
 static cmd_result_t on_SEQ_CHUNK(const cmd_request_t *req) {
     const proto_seq_chunk_t *c = &req->seq_chunk;
-    VERIFY(g_core.uploading, PROTO_ERR_STATE, state_detail());
+    VERIFY(g_core.store == CORE_STORE_UPLOADING, PROTO_ERR_STATE, state_detail());
     /* Chunks come in order, without gaps or overlaps; detail names the step expected next. */
     VERIFY(c->first_step == g_core.upload_next &&
                (uint32_t)c->first_step + c->count <= g_core.step_count,
@@ -170,7 +163,7 @@ static cmd_result_t on_SEQ_CHUNK(const cmd_request_t *req) {
 static const cmd_t cmd_SEQ_CHUNK = {true, decode_seq_chunk, on_SEQ_CHUNK, NULL};
 
 static cmd_result_t on_SEQ_COMMIT(const cmd_request_t *req) {
-    VERIFY(g_core.uploading, PROTO_ERR_STATE, state_detail());
+    VERIFY(g_core.store == CORE_STORE_UPLOADING, PROTO_ERR_STATE, state_detail());
     VERIFY(g_core.upload_next == g_core.step_count, PROTO_ERR_SEQ_INCOMPLETE, g_core.upload_next);
     uint32_t crc = proto_crc32c_init();
     for (uint16_t i = 0; i < g_core.step_count; i++)
@@ -179,9 +172,7 @@ static cmd_result_t on_SEQ_COMMIT(const cmd_request_t *req) {
     uint16_t detail = 0;
     proto_status_t st = core_seq_validate(&detail);
     VERIFY(st == PROTO_OK, st, detail);
-    g_core.uploading = false;
-    g_core.committed = true;
-    g_core.state = PROTO_STATE_ARMED;
+    core_seq_commit();
     return CMD_OK;
 }
 static const cmd_t cmd_SEQ_COMMIT = {true, decode_seq_commit, on_SEQ_COMMIT, NULL};
@@ -189,7 +180,7 @@ static const cmd_t cmd_SEQ_COMMIT = {true, decode_seq_commit, on_SEQ_COMMIT, NUL
 static cmd_result_t on_START(const cmd_request_t *req) {
     (void)req;
     VERIFY(g_core.state != PROTO_STATE_FAULT, PROTO_ERR_STATE, g_core.fault);
-    VERIFY(g_core.committed, PROTO_ERR_NOT_READY, 0);
+    VERIFY(g_core.store == CORE_STORE_COMMITTED, PROTO_ERR_NOT_READY, 0);
     /* The configuration may have changed since the commit: validate the whole again. */
     uint16_t detail = 0;
     proto_status_t st = core_seq_validate(&detail);

@@ -1,13 +1,13 @@
 /*
- * Core: boot, the task loop, the upcalls (queue producers), soft timers on the single HAL
- * alarm, the link-silence check and the persisted settings.
+ * Core: boot, the task loop (queued upcalls, due timers, received bytes, link-silence watch,
+ * transmission) and the upcalls (queue producers).
  */
 #include <string.h>
 
 #include "core/core_priv.h"
-#include "fringe/crc32c.h"
 
 core_t g_core;
+_Static_assert(PROTO_STATE_IDLE == 0 && CORE_STORE_EMPTY == 0, "a zeroed core is IDLE and empty");
 
 /* The configuration's polarity mask (proto_line_t bits) goes to the HAL unchanged. */
 _Static_assert(HAL_LINE_PAT0 == (int)PROTO_LINE_PAT0 &&
@@ -19,10 +19,6 @@ _Static_assert(HAL_LINE_PAT0 == (int)PROTO_LINE_PAT0 &&
                    HAL_LINE_COUNT == (int)PROTO_LINE_COUNT,
                "hal_line_t and proto_line_t must number the lines alike");
 
-#define SETTINGS_MAGIC 0x46524E47u /* "FRNG" */
-#define SETTINGS_VERSION 1u
-#define SETTINGS_SIZE (4u + 1u + PROTO_CONFIG_SIZE + 4u)
-
 static const char *const line_names[HAL_LINE_COUNT] = {
     "PAT0", "PAT1",      "PAT2",      "PAT3",     "PAT4",       "PAT5",      "PAT6",
     "PAT7", "PAT_LATCH", "PROJ_TRIG", "CAM_TRIG", "PROJ_VSYNC", "CAM_STROBE"};
@@ -31,209 +27,43 @@ const char *hal_line_name(hal_line_t line) {
     return (unsigned)line < HAL_LINE_COUNT ? line_names[line] : "?";
 }
 
-uint64_t core_us_to_ticks(uint64_t us) {
-    return us * g_core.hz / 1000000u;
-}
-
-static uint32_t ticks_to_us_ceil(uint64_t ticks) {
-    return (uint32_t)((ticks * 1000000u + g_core.hz - 1u) / g_core.hz);
-}
-
-uint32_t core_notice_us(void) {
-    return ticks_to_us_ceil(g_core.notice);
-}
-
-/* The build's defaults must run in both modes: the dead time covers the notice master mode
- * needs (PROTOCOL.md §4.13, firmware/README.md). */
-static void default_config(proto_config_t *c) {
-    memset(c, 0, sizeof *c);
-    c->polarity = 0;
-    c->min_exposure_us = 10;
-    c->max_exposure_us = 1000000;
-    c->settle_us = 50;
-    c->dead_time_us = 50;
-    if (c->dead_time_us < core_notice_us())
-        c->dead_time_us = core_notice_us();
-    c->strobe_window_us = 1000;
-    c->link_timeout_ms = 2000;
-    c->pattern_count = 256;
-    c->trig_pulse_us = 10;
-}
-
-/* Device-side limits on top of proto_config_check(): every duration must be representable in
- * 32-bit ticks, and pulses must be at least one tick. */
-proto_status_t core_config_apply(const proto_config_t *cfg, uint16_t *detail) {
-    uint16_t off = 0;
-    if (proto_config_check(cfg, &off) != PROTO_OK) {
-        *detail = off;
-        return PROTO_ERR_CONFIG;
-    }
-    const uint64_t max32 = 0xFFFFFFFFu;
-    if (core_us_to_ticks(cfg->min_exposure_us) == 0) {
-        *detail = PROTO_CONFIG_OFF_min_exposure_us;
-        return PROTO_ERR_CONFIG;
-    }
-    if (core_us_to_ticks(cfg->max_exposure_us) > max32) {
-        *detail = PROTO_CONFIG_OFF_max_exposure_us;
-        return PROTO_ERR_CONFIG;
-    }
-    if (core_us_to_ticks(cfg->settle_us) > max32) {
-        *detail = PROTO_CONFIG_OFF_settle_us;
-        return PROTO_ERR_CONFIG;
-    }
-    if (core_us_to_ticks(cfg->dead_time_us) > max32) {
-        *detail = PROTO_CONFIG_OFF_dead_time_us;
-        return PROTO_ERR_CONFIG;
-    }
-    if (core_us_to_ticks(cfg->strobe_window_us) > max32) {
-        *detail = PROTO_CONFIG_OFF_strobe_window_us;
-        return PROTO_ERR_CONFIG;
-    }
-    if (core_us_to_ticks(cfg->trig_pulse_us) == 0) {
-        *detail = PROTO_CONFIG_OFF_trig_pulse_us;
-        return PROTO_ERR_CONFIG;
-    }
-    g_core.cfg = *cfg;
-    hal_gpio_set_polarity(cfg->polarity);
-    *detail = 0;
-    return PROTO_OK;
-}
-
-void core_settings_save(void) {
-    uint8_t blob[SETTINGS_SIZE];
-    size_t n = 0;
-    blob[0] = (uint8_t)SETTINGS_MAGIC;
-    blob[1] = (uint8_t)(SETTINGS_MAGIC >> 8);
-    blob[2] = (uint8_t)(SETTINGS_MAGIC >> 16);
-    blob[3] = (uint8_t)(SETTINGS_MAGIC >> 24);
-    blob[4] = SETTINGS_VERSION;
-    if (proto_config_encode(&g_core.cfg, blob + 5, PROTO_CONFIG_SIZE, &n) != PROTO_OK ||
-        n != PROTO_CONFIG_SIZE) {
-        core_internal_fault((uint16_t)__LINE__);
-        return;
-    }
-    uint32_t crc = proto_crc32c(blob, 5u + PROTO_CONFIG_SIZE);
-    for (unsigned i = 0; i < 4; i++)
-        blob[5u + PROTO_CONFIG_SIZE + i] = (uint8_t)(crc >> (8u * i));
-    if (hal_nv_write(blob, sizeof blob) != HAL_OK)
-        core_send_log(PROTO_LOG_WARN, PROTO_ERR_INTERNAL, "settings write failed", 0);
-}
-
-/* Loads the persisted configuration; falls back to the defaults (and says why) when the blob
- * is missing, damaged or inconsistent. */
-static void settings_load(void) {
-    proto_config_t def;
-    default_config(&def);
-    uint8_t blob[HAL_NV_MAX_BYTES];
-    size_t len = 0;
-    uint16_t detail = 0;
-    hal_status_t hs = hal_nv_read(blob, sizeof blob, &len);
-    const char *why = NULL;
-    proto_config_t cfg;
-    if (hs == HAL_ERR_EMPTY) {
-        why = NULL;
-    } else if (hs != HAL_OK) {
-        why = "settings unreadable, defaults used";
-    } else if (len != SETTINGS_SIZE) {
-        why = "settings have the wrong size, defaults used";
-    } else {
-        uint32_t crc = (uint32_t)blob[len - 4] | ((uint32_t)blob[len - 3] << 8) |
-                       ((uint32_t)blob[len - 2] << 16) | ((uint32_t)blob[len - 1] << 24);
-        uint32_t magic = (uint32_t)blob[0] | ((uint32_t)blob[1] << 8) | ((uint32_t)blob[2] << 16) |
-                         ((uint32_t)blob[3] << 24);
-        if (magic != SETTINGS_MAGIC || blob[4] != SETTINGS_VERSION)
-            why = "settings of another format, defaults used";
-        else if (crc != proto_crc32c(blob, len - 4))
-            why = "settings checksum mismatch, defaults used";
-        else if (proto_config_decode(blob + 5, PROTO_CONFIG_SIZE, &cfg) != PROTO_OK ||
-                 core_config_apply(&cfg, &detail) != PROTO_OK)
-            why = "stored settings invalid, defaults used";
-    }
-    if (hs == HAL_OK && why == NULL)
-        return; /* applied above */
-    if (core_config_apply(&def, &detail) != PROTO_OK)
-        core_internal_fault((uint16_t)__LINE__);
-    if (why)
-        core_send_log(PROTO_LOG_WARN, PROTO_ERR_CONFIG, why, 0);
-}
-
 void core_init(void) {
     hal_gpio_all_idle();
-    memset(&g_core, 0, sizeof g_core);
+    memset(&g_core, 0, sizeof g_core); /* state IDLE, no sequence stored */
     core_evq_init(&g_core.evq);
     core_rxq_init(&g_core.rxq);
     g_core.hz = hal_clock_hz();
     g_core.lead = hal_timer_min_lead();
     g_core.notice = 2u * g_core.lead;
     g_core.place = g_core.lead + g_core.lead / 2u;
-    g_core.state = PROTO_STATE_IDLE;
     g_core.host_max_payload = PROTO_MAX_PAYLOAD;
     core_link_init();
+    core_receive_init();
     core_evlog_reset();
-    settings_load();
+    core_settings_load();
     hal_watchdog_start(CORE_WATCHDOG_MS);
     if (hal_system_reset_cause() == HAL_RESET_WATCHDOG) {
         /* The previous run died: outputs are idle (above); say so until the host clears it. */
         g_core.reset_cause = PROTO_ERR_WATCHDOG;
-        g_core.state = PROTO_STATE_FAULT;
         g_core.fault = PROTO_ERR_WATCHDOG;
+        core_state_enter(PROTO_STATE_FAULT);
         core_send_error(PROTO_ERR_WATCHDOG, 0, 0xFFFFu, 0);
         core_send_log(PROTO_LOG_ERROR, PROTO_ERR_WATCHDOG, "watchdog reset: outputs idle", 0);
     }
 }
 
-/* ---- soft timers ---- */
-
-static void alarm_rearm(void) {
-    bool any = false;
-    uint64_t at = 0;
-    for (unsigned i = 0; i < CORE_T_COUNT; i++) {
-        if (g_core.timer_on[i] && (!any || g_core.timer_at[i] < at)) {
-            at = g_core.timer_at[i];
-            any = true;
-        }
-    }
-    if (!any) {
-        if (g_core.alarm_on)
-            hal_alarm_cancel();
-        g_core.alarm_on = false;
-        return;
-    }
-    if (!g_core.alarm_on || g_core.alarm_at != at) {
-        hal_alarm_set(at);
-        g_core.alarm_on = true;
-        g_core.alarm_at = at;
-    }
-}
-
-void core_timer_set(core_timer_t t, uint64_t at) {
-    g_core.timer_at[t] = at;
-    g_core.timer_on[t] = true;
-}
-
-void core_timer_clear(core_timer_t t) {
-    g_core.timer_on[t] = false;
-}
-
 static void run_due_timers(void) {
     /* Earliest first, so the sequencer sees them in time order. */
-    for (;;) {
-        uint64_t now = hal_clock_now();
-        int best = -1;
-        for (unsigned i = 0; i < CORE_T_COUNT; i++) {
-            if (g_core.timer_on[i] && g_core.timer_at[i] <= now &&
-                (best < 0 || g_core.timer_at[i] < g_core.timer_at[best]))
-                best = (int)i;
-        }
-        if (best < 0)
-            return;
-        g_core.timer_on[best] = false;
-        if (best == CORE_T_FLUSH)
+    core_timer_t t;
+    uint64_t now = hal_clock_now();
+    while (core_timer_take_due(now, &t)) {
+        if (t == CORE_T_FLUSH)
             core_evlog_pump(true);
-        else if (best == CORE_T_LINK)
+        else if (t == CORE_T_LINK)
             core_run_fault(PROTO_ERR_LINK_TIMEOUT, 0);
         else
-            core_run_on_timer((core_timer_t)best, now);
+            core_run_on_timer(t, now);
+        now = hal_clock_now();
     }
 }
 
@@ -249,10 +79,6 @@ static void link_watch(void) {
     } else {
         core_timer_clear(CORE_T_LINK);
     }
-}
-
-void core_internal_fault(uint16_t line) {
-    core_run_fault(PROTO_ERR_INTERNAL, line);
 }
 
 bool core_task(void) {
@@ -292,7 +118,7 @@ bool core_task(void) {
         if (core_run_active())
             core_run_fault(PROTO_ERR_OVERRUN, 0);
     }
-    core_link_poll_rx();
+    core_receive_poll();
     run_due_timers();
     link_watch();
     run_due_timers();
@@ -309,7 +135,7 @@ bool core_task(void) {
             break;
         }
     }
-    alarm_rearm();
+    core_timer_rearm_alarm();
     if (g_core.reset_requested || g_core.bootloader_requested) {
         core_link_flush();
         bool boot = g_core.bootloader_requested;

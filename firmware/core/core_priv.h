@@ -35,6 +35,14 @@ typedef enum {
     CORE_T_COUNT
 } core_timer_t;
 
+/* The uploaded sequence, apart from the run state: what SEQ_CHUNK / SEQ_COMMIT may do, and the
+ * state a STOP in FAULT returns to. */
+typedef enum {
+    CORE_STORE_EMPTY = 0, /* no sequence (boot) */
+    CORE_STORE_UPLOADING, /* SEQ_BEGIN taken: chunks, then SEQ_COMMIT */
+    CORE_STORE_COMMITTED  /* validated: START may run it */
+} core_store_t;
+
 /* An exposure waiting for CAM_STROBE: strobes in [rec.timestamp, close) confirm it. */
 typedef struct {
     proto_event_t rec;
@@ -63,17 +71,15 @@ typedef struct {
     uint8_t mode;
     uint32_t loop_count;
     uint32_t slave_delay_us;
-    bool uploading;
-    bool committed;
+    uint8_t store; /* core_store_t */
     uint16_t upload_next;
 
     /* run state */
-    uint8_t state;  /* proto_state_t */
+    uint8_t state;  /* proto_state_t: changed only by core_state_enter() */
     uint16_t fault; /* proto_status_t of the last fault or end reason */
     uint16_t cur_step;
     uint16_t last_step;
     uint32_t loop;
-    bool finishing;      /* last step issued: the run ends when outputs and windows are done */
     uint64_t t_next;     /* master: start tick of the next step */
     uint64_t end_at;     /* when the last output of the run ends */
     uint64_t busy_until; /* slave: no new exposure before this tick */
@@ -134,19 +140,32 @@ typedef struct {
 
 extern core_t g_core;
 
-/* core.c */
+/* timers.c */
 uint64_t core_us_to_ticks(uint64_t us);
 /* g_core.notice in microseconds, rounded up (INFO notice_us, the master-mode dead-time floor). */
 uint32_t core_notice_us(void);
 void core_timer_set(core_timer_t t, uint64_t at);
 void core_timer_clear(core_timer_t t);
-void core_internal_fault(uint16_t line);
+/* The earliest timer due at `now`, switched off; false when none is due. */
+bool core_timer_take_due(uint64_t now, core_timer_t *due);
+/* Sets the HAL alarm to the earliest running timer (cancels it when none runs). */
+void core_timer_rearm_alarm(void);
+
+/* settings.c */
+/* Takes a configuration within the device's limits (PROTO_ERR_CONFIG, detail the field offset,
+ * and nothing changes otherwise). */
 proto_status_t core_config_apply(const proto_config_t *cfg, uint16_t *detail);
 void core_settings_save(void);
+/* The persisted configuration, or the defaults (and a LOG saying why) when it is unusable. */
+void core_settings_load(void);
+
+/* receive.c */
+void core_receive_init(void);
+/* Received bytes -> frames -> core_cmd_handle(); bounded per call. */
+void core_receive_poll(void);
 
 /* link.c */
 void core_link_init(void);
-void core_link_poll_rx(void);
 void core_link_flush(void);
 uint32_t core_link_free(void);
 /* Queues one frame; returns false (counted in tx_dropped) when it does not fit. */
@@ -162,7 +181,7 @@ void core_cmd_handle(const proto_header_t *h, const uint8_t *payload);
 /* True for a request the device refuses with BUSY while a run is active (its table entry). */
 bool core_cmd_idle_only(uint8_t type);
 
-/* seq.c */
+/* validate.c */
 proto_status_t core_seq_validate(uint16_t *detail);
 
 /* evlog.c */
@@ -172,6 +191,16 @@ void core_evlog_put(const proto_event_t *rec);
 void core_evlog_pump(bool force);
 
 /* run.c */
+/* The one way g_core.state changes. A transition the state machine does not allow is a core
+ * bug: INTERNAL fault, detail 0x4000 | from << 4 | to. */
+void core_state_enter(proto_state_t to);
+bool core_state_allowed(proto_state_t from, proto_state_t to);
+/* SEQ_BEGIN: a new upload replaces the stored sequence (and acknowledges a fault): IDLE. */
+void core_seq_begin(const proto_seq_begin_t *b);
+/* SEQ_COMMIT of a validated sequence: ARMED. */
+void core_seq_commit(void);
+/* Idles every output and enters FAULT with PROTO_ERR_INTERNAL (detail: where). */
+void core_internal_fault(uint16_t line);
 proto_status_t core_run_start(void);
 void core_run_stop(void);
 void core_run_fault(proto_status_t why, uint16_t detail);

@@ -1,15 +1,12 @@
 /*
- * Link: received bytes -> frame decoder -> command handler; outgoing frames -> transmit ring ->
- * hal_transport_write(). Receive errors are answered with an unsolicited ERROR naming the
- * problem (and the frame's seq when its CRC was good); the decoder resynchronises on the next
- * delimiter and never delivers a payload over PROTO_MAX_PAYLOAD.
+ * Link, transmit side: outgoing frames -> transmit ring -> hal_transport_write(), and the
+ * senders of results, ERROR and LOG (the receive side is core/receive.c).
  */
 #include <string.h>
 
 #include "core/core_priv.h"
 
 void core_link_init(void) {
-    proto_decoder_init(&g_core.dec, g_core.dec_buf, sizeof g_core.dec_buf);
     g_core.tx_head = g_core.tx_tail = 0;
     g_core.tx_blocked = false;
 }
@@ -107,37 +104,4 @@ void core_send_log(uint8_t level, proto_status_t code, const char *text, uint32_
                      .text_len = (uint16_t)pos};
     if (proto_log_encode(&m, buf, sizeof buf, &n) == PROTO_OK)
         core_link_send(PROTO_MSG_LOG, g_core.unsolicited_seq++, PROTO_FLAG_UNSOLICITED, buf, n);
-}
-
-void core_link_poll_rx(void) {
-    uint8_t chunk[64];
-    size_t n;
-    /* Bounded per call so that one flood of bytes cannot starve the sequencer. */
-    unsigned rounds = 16;
-    while (rounds-- && (n = core_rxq_pop(&g_core.rxq, chunk, sizeof chunk)) > 0) {
-        g_core.last_rx = hal_clock_now();
-        g_core.link_seen = true;
-        for (size_t i = 0; i < n; i++) {
-            proto_rx_t rx = proto_decoder_push(&g_core.dec, chunk[i]);
-            if (rx == PROTO_RX_NONE)
-                continue;
-            if (rx == PROTO_RX_FRAME) {
-                core_cmd_handle(proto_decoder_header(&g_core.dec),
-                                proto_decoder_payload(&g_core.dec));
-            } else if (proto_decoder_header_valid(&g_core.dec)) {
-                /* CRC good: the header names the frame (VERSION: detail = its version). */
-                const proto_header_t *h = proto_decoder_header(&g_core.dec);
-                core_send_error(proto_rx_status(rx), rx == PROTO_RX_VERSION ? h->version : 0u,
-                                h->seq, h->type);
-            } else {
-                core_send_error(proto_rx_status(rx), 0, 0xFFFFu, 0);
-            }
-        }
-    }
-    unsigned dropped = atomic_load_explicit(&g_core.rxq.dropped, memory_order_relaxed);
-    if (dropped) {
-        atomic_fetch_sub_explicit(&g_core.rxq.dropped, dropped, memory_order_relaxed);
-        core_send_log(PROTO_LOG_ERROR, PROTO_ERR_OVERRUN, "receive queue overflow, bytes lost",
-                      dropped);
-    }
 }

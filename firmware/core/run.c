@@ -19,8 +19,70 @@
 
 #include "core/core_priv.h"
 
+/* ---- run state ---- */
+
+/* Allowed transitions, one bit per target state (a state may always be entered again):
+ *   IDLE     -> ARMED (SEQ_COMMIT)
+ *   ARMED    -> IDLE (SEQ_BEGIN), RUNNING (START)
+ *   RUNNING  -> STOPPING (last step issued), ARMED (STOP, or the run completed)
+ *   STOPPING -> ARMED (STOP, or the last windows closed)
+ *   FAULT    -> IDLE (SEQ_BEGIN, or STOP without a committed sequence), ARMED (STOP, SEQ_COMMIT)
+ *   any      -> FAULT */
+#define TO(s) (1u << (s))
+static const uint8_t allowed_to[] = {
+    [PROTO_STATE_IDLE] = TO(PROTO_STATE_IDLE) | TO(PROTO_STATE_ARMED) | TO(PROTO_STATE_FAULT),
+    [PROTO_STATE_ARMED] = TO(PROTO_STATE_ARMED) | TO(PROTO_STATE_IDLE) | TO(PROTO_STATE_RUNNING) |
+                          TO(PROTO_STATE_FAULT),
+    [PROTO_STATE_RUNNING] = TO(PROTO_STATE_RUNNING) | TO(PROTO_STATE_STOPPING) |
+                            TO(PROTO_STATE_ARMED) | TO(PROTO_STATE_FAULT),
+    [PROTO_STATE_STOPPING] =
+        TO(PROTO_STATE_STOPPING) | TO(PROTO_STATE_ARMED) | TO(PROTO_STATE_FAULT),
+    [PROTO_STATE_FAULT] = TO(PROTO_STATE_FAULT) | TO(PROTO_STATE_IDLE) | TO(PROTO_STATE_ARMED),
+};
+#undef TO
+#define STATE_COUNT (sizeof allowed_to / sizeof allowed_to[0])
+
+bool core_state_allowed(proto_state_t from, proto_state_t to) {
+    return (unsigned)from < STATE_COUNT && (unsigned)to < STATE_COUNT &&
+           ((allowed_to[from] >> to) & 1u) != 0;
+}
+
+void core_state_enter(proto_state_t to) {
+    proto_state_t from = (proto_state_t)g_core.state;
+    if (!core_state_allowed(from, to)) {
+        core_internal_fault((uint16_t)(0x4000u | ((unsigned)from << 4) | ((unsigned)to & 0xFu)));
+        return;
+    }
+    g_core.state = (uint8_t)to;
+}
+
 bool core_run_active(void) {
     return g_core.state == PROTO_STATE_RUNNING || g_core.state == PROTO_STATE_STOPPING;
+}
+
+void core_seq_begin(const proto_seq_begin_t *b) {
+    g_core.step_count = b->step_count;
+    g_core.mode = b->mode;
+    g_core.loop_count = b->loop_count;
+    g_core.slave_delay_us = b->slave_delay_us;
+    g_core.store = CORE_STORE_UPLOADING;
+    g_core.upload_next = 0;
+    core_state_enter(PROTO_STATE_IDLE);
+}
+
+void core_seq_commit(void) {
+    g_core.store = CORE_STORE_COMMITTED;
+    core_state_enter(PROTO_STATE_ARMED);
+}
+
+/* The last step of the last loop has been issued: the run ends when its outputs and strobe
+ * windows are done (meaningful while a run is active). */
+static bool last_step_issued(void) {
+    return g_core.loop_count != 0 && g_core.loop >= g_core.loop_count;
+}
+
+void core_internal_fault(uint16_t line) {
+    core_run_fault(PROTO_ERR_INTERNAL, line);
 }
 
 /* Places one hardware pulse. With `may_shift`, a start the timer can no longer honour (the core
@@ -132,9 +194,8 @@ static void end_run(proto_status_t reason) {
     core_timer_clear(CORE_T_STEP);
     core_timer_clear(CORE_T_LINK);
     flush_cut_records();
-    g_core.finishing = false;
     g_core.fault = (uint16_t)reason;
-    g_core.state = reason == PROTO_OK ? PROTO_STATE_ARMED : PROTO_STATE_FAULT;
+    core_state_enter(reason == PROTO_OK ? PROTO_STATE_ARMED : PROTO_STATE_FAULT);
     core_evlog_pump(true);
     send_done(reason);
 }
@@ -153,8 +214,6 @@ static void advance(void) {
     if (g_core.cur_step >= g_core.step_count) {
         g_core.cur_step = 0;
         g_core.loop++;
-        if (g_core.loop_count != 0 && g_core.loop >= g_core.loop_count)
-            g_core.finishing = true;
     }
 }
 
@@ -249,14 +308,14 @@ static void master_step(void) {
     g_core.t_next = t0 + period;
     note_output_end(g_core.t_next);
     advance();
-    if (g_core.finishing)
+    if (last_step_issued())
         core_timer_set(CORE_T_STEP, g_core.t_next); /* the run ends with the last period */
     else
         core_timer_set(CORE_T_STEP, g_core.t_next - g_core.notice);
 }
 
 static void slave_vsync(uint64_t tv) {
-    if (g_core.finishing)
+    if (last_step_issued())
         return;
     if (tv < g_core.busy_until) {
         /* The projector advanced while the previous exposure (or its dead time) ran. */
@@ -284,8 +343,8 @@ static void slave_vsync(uint64_t tv) {
         g_core.busy_until = tv + g_core.dead_ticks;
     }
     advance();
-    if (g_core.finishing) {
-        g_core.state = PROTO_STATE_STOPPING;
+    if (last_step_issued()) {
+        core_state_enter(PROTO_STATE_STOPPING);
         core_timer_set(CORE_T_STEP,
                        g_core.end_at > g_core.busy_until ? g_core.end_at : g_core.busy_until);
     } else {
@@ -303,7 +362,6 @@ proto_status_t core_run_start(void) {
     g_core.cur_step = 0;
     g_core.last_step = 0;
     g_core.loop = 0;
-    g_core.finishing = false;
     g_core.vsync_wait = false;
     g_core.pending_n = 0;
     g_core.run_events = 0;
@@ -317,7 +375,7 @@ proto_status_t core_run_start(void) {
     g_core.trig_ticks = (uint32_t)core_us_to_ticks(g_core.cfg.trig_pulse_us);
     g_core.window_ticks = (uint32_t)core_us_to_ticks(g_core.cfg.strobe_window_us);
     g_core.delay_ticks = (uint32_t)core_us_to_ticks(g_core.slave_delay_us);
-    g_core.state = PROTO_STATE_RUNNING;
+    core_state_enter(PROTO_STATE_RUNNING);
     g_core.last_rx = now; /* the link-silence clock starts with the run */
     hal_capture_enable(HAL_LINE_CAM_STROBE, true);
     if (g_core.mode == PROTO_MODE_SLAVE) {
@@ -343,7 +401,8 @@ void core_run_stop(void) {
         hal_gpio_all_idle(); /* at once, before any bookkeeping */
         end_run(PROTO_OK);
     } else if (g_core.state == PROTO_STATE_FAULT) {
-        g_core.state = g_core.committed ? PROTO_STATE_ARMED : PROTO_STATE_IDLE;
+        core_state_enter(g_core.store == CORE_STORE_COMMITTED ? PROTO_STATE_ARMED
+                                                              : PROTO_STATE_IDLE);
     }
 }
 
@@ -353,8 +412,8 @@ void core_run_fault(proto_status_t why, uint16_t detail) {
     if (was_active) {
         end_run(why);
     } else {
-        g_core.state = PROTO_STATE_FAULT;
         g_core.fault = (uint16_t)why;
+        core_state_enter(PROTO_STATE_FAULT);
     }
     core_send_error(why, detail, 0xFFFFu, 0);
     core_send_log(PROTO_LOG_ERROR, why, "outputs idled:", (uint32_t)why);
@@ -364,8 +423,8 @@ void core_run_on_timer(core_timer_t t, uint64_t now) {
     if (!core_run_active())
         return;
     if (t == CORE_T_STEP) {
-        if (g_core.finishing) {
-            g_core.state = PROTO_STATE_STOPPING;
+        if (last_step_issued()) {
+            core_state_enter(PROTO_STATE_STOPPING);
             maybe_finish();
         } else if (g_core.mode == PROTO_MODE_MASTER) {
             master_step();
