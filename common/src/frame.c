@@ -23,53 +23,6 @@ void proto_header_read(const uint8_t in[PROTO_HEADER_SIZE], proto_header_t *h) {
     h->length = rd_u16(in + 6);
 }
 
-/* COBS-encodes the frame without materialising the raw bytes: header, payload and CRC are fed
- * through one encoder state, so the caller needs only the output buffer. */
-typedef struct {
-    uint8_t *out;
-    size_t cap;     /* usable bytes (the delimiter is reserved outside) */
-    size_t o;       /* next write position */
-    size_t code_at; /* position of the open block's code byte */
-    uint8_t code;   /* 1 + bytes in the open block */
-    int just_full;  /* the last byte closed a full 254-byte block */
-    int error;
-} cobs_stream_t;
-
-static void cs_close(cobs_stream_t *s) {
-    s->out[s->code_at] = s->code;
-    s->code_at = s->o++;
-    s->code = 1;
-    if (s->code_at >= s->cap)
-        s->error = 1;
-}
-
-static void cs_put(cobs_stream_t *s, uint8_t b) {
-    if (s->error)
-        return;
-    s->just_full = 0;
-    if (b == 0) {
-        cs_close(s);
-        return;
-    }
-    if (s->o >= s->cap) {
-        s->error = 1;
-        return;
-    }
-    s->out[s->o++] = b;
-    if (++s->code == 0xFF) {
-        cs_close(s);
-        s->just_full = 1;
-    }
-}
-
-/* Returns the encoded length; a block closed by a full run needs no empty successor. */
-static size_t cs_finish(cobs_stream_t *s) {
-    if (s->just_full)
-        return s->code_at;
-    s->out[s->code_at] = s->code;
-    return s->o;
-}
-
 proto_status_t proto_frame_encode(const proto_header_t *h, const uint8_t *payload,
                                   size_t payload_len, uint8_t *out, size_t cap, size_t *out_len) {
     if (payload_len > PROTO_MAX_PAYLOAD)
@@ -90,16 +43,16 @@ proto_status_t proto_frame_encode(const proto_header_t *h, const uint8_t *payloa
     uint8_t tail[PROTO_CRC_SIZE];
     wr_u32(tail, crc);
 
-    cobs_stream_t s = {out, cap - 1, 1, 0, 1, 0, 0};
-    for (size_t i = 0; i < sizeof head; i++)
-        cs_put(&s, head[i]);
-    for (size_t i = 0; i < payload_len; i++)
-        cs_put(&s, payload[i]);
-    for (size_t i = 0; i < sizeof tail; i++)
-        cs_put(&s, tail[i]);
-    if (s.error)
+    /* One encoder state over header, payload and CRC: the raw frame is never materialised.
+     * The last byte of `out` is kept for the delimiter. */
+    proto_cobs_stream_t s;
+    proto_cobs_stream_init(&s, out, cap - 1);
+    proto_cobs_stream_put(&s, head, sizeof head);
+    proto_cobs_stream_put(&s, payload, payload_len);
+    proto_cobs_stream_put(&s, tail, sizeof tail);
+    size_t n = 0;
+    if (proto_cobs_stream_finish(&s, &n) != PROTO_OK)
         return PROTO_ERR_BUFFER;
-    size_t n = cs_finish(&s);
     out[n++] = 0x00;
     *out_len = n;
     return PROTO_OK;

@@ -125,10 +125,11 @@ bool core_task(void) {
     /* Send records while the transport takes them (each flush makes room for more). */
     bool backlog = false;
     for (unsigned i = 0;; i++) {
-        uint32_t before = g_core.log_tail, tx_before = g_core.tx_tail;
+        uint32_t before = g_core.log_tail, tx_before = ring_total_out(&g_core.tx);
         core_evlog_pump(false);
         core_link_flush();
-        if (g_core.tx_blocked || (g_core.log_tail == before && g_core.tx_tail == tx_before))
+        if (g_core.tx_blocked ||
+            (g_core.log_tail == before && ring_total_out(&g_core.tx) == tx_before))
             break;
         if (i == 8) {
             backlog = true; /* more on the next call, so the sequencer is not starved */
@@ -147,13 +148,7 @@ bool core_task(void) {
             hal_system_reset();
         return true;
     }
-    unsigned ev_head = atomic_load_explicit(&g_core.evq.head, memory_order_acquire);
-    unsigned ev_tail = atomic_load_explicit(&g_core.evq.tail, memory_order_relaxed);
-    if (ev_head != ev_tail || backlog)
-        return true;
-    unsigned rx_head = atomic_load_explicit(&g_core.rxq.head, memory_order_acquire);
-    unsigned rx_tail = atomic_load_explicit(&g_core.rxq.tail, memory_order_relaxed);
-    return rx_head != rx_tail;
+    return backlog || !ring_empty(&g_core.evq.ring) || !ring_empty(&g_core.rxq.ring);
 }
 
 /* ---- upcalls (producer side) ---- */

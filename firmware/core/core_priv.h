@@ -52,6 +52,7 @@ typedef struct {
 #define CORE_PENDING_MAX 8u
 #define CORE_EVLOG_SIZE 1024u /* power of two */
 #define CORE_TX_SIZE 8192u    /* power of two */
+_Static_assert(RING_POW2(CORE_TX_SIZE), "transmit ring size");
 /* Free transmit space kept for responses: event batches never use it. */
 #define CORE_TX_RESERVE (2u * PROTO_MAX_ENCODED_FRAME)
 
@@ -118,8 +119,8 @@ typedef struct {
     /* link */
     proto_decoder_t dec;
     uint8_t dec_buf[PROTO_MAX_ENCODED_FRAME];
-    uint8_t tx[CORE_TX_SIZE];
-    uint32_t tx_head, tx_tail; /* free-running byte counters */
+    uint8_t tx_buf[CORE_TX_SIZE];
+    ring_t tx; /* bytes of encoded frames, whole frames only */
     bool tx_blocked;
     uint32_t tx_dropped; /* frames that did not fit */
     uint16_t unsolicited_seq;

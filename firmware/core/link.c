@@ -7,12 +7,12 @@
 #include "core/core_priv.h"
 
 void core_link_init(void) {
-    g_core.tx_head = g_core.tx_tail = 0;
+    ring_init(&g_core.tx, g_core.tx_buf, CORE_TX_SIZE, 1);
     g_core.tx_blocked = false;
 }
 
 uint32_t core_link_free(void) {
-    return CORE_TX_SIZE - (g_core.tx_head - g_core.tx_tail);
+    return ring_space(&g_core.tx);
 }
 
 bool core_link_send(uint8_t type, uint16_t seq, uint8_t flags, const uint8_t *payload, size_t len) {
@@ -31,23 +31,18 @@ bool core_link_send(uint8_t type, uint16_t seq, uint8_t flags, const uint8_t *pa
         g_core.tx_dropped++;
         return false;
     }
-    for (size_t i = 0; i < n; i++)
-        g_core.tx[(g_core.tx_head + (uint32_t)i) & (CORE_TX_SIZE - 1u)] = frame[i];
-    g_core.tx_head += (uint32_t)n;
+    ring_put(&g_core.tx, frame, (uint32_t)n); /* fits: checked above, one producer */
     return true;
 }
 
 void core_link_flush(void) {
-    while (!g_core.tx_blocked && g_core.tx_head != g_core.tx_tail) {
-        uint32_t off = g_core.tx_tail & (CORE_TX_SIZE - 1u);
-        uint32_t avail = g_core.tx_head - g_core.tx_tail;
-        uint32_t chunk = CORE_TX_SIZE - off;
-        if (chunk > avail)
-            chunk = avail;
-        size_t done = hal_transport_write(&g_core.tx[off], chunk);
+    const uint8_t *at;
+    uint32_t chunk;
+    while (!g_core.tx_blocked && (chunk = ring_peek(&g_core.tx, &at)) > 0) {
+        size_t done = hal_transport_write(at, chunk);
         if (done > chunk)
             done = chunk;
-        g_core.tx_tail += (uint32_t)done;
+        ring_skip(&g_core.tx, (uint32_t)done);
         if (done < chunk)
             g_core.tx_blocked = true; /* core_isr_tx_ready() clears it */
     }

@@ -1,7 +1,7 @@
 /*
- * Lock-free single-producer / single-consumer queues between interrupt context (the producer:
- * the port's upcalls) and the core task (the consumer). No heap, no locks: the producer only
- * writes `head`, the consumer only writes `tail`, both with C11 acquire/release ordering.
+ * The queues between interrupt context (the producer: the port's upcalls) and the core task (the
+ * consumer): rings of core/ring.h (lock-free, single producer / single consumer) that count what
+ * did not fit.
  */
 #ifndef FRINGE_CORE_QUEUE_H
 #define FRINGE_CORE_QUEUE_H
@@ -11,6 +11,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core/ring.h"
 #include "hal/hal.h"
 
 /** What an upcall posts. */
@@ -33,17 +34,17 @@ typedef struct {
 /** Capacity of the receive byte queue (a power of two). */
 #define CORE_RXQ_SIZE 4096u
 
+_Static_assert(RING_POW2(CORE_EVQ_SIZE) && RING_POW2(CORE_RXQ_SIZE), "queue sizes");
+
 typedef struct {
     core_ev_t slot[CORE_EVQ_SIZE];
-    atomic_uint head; /* next slot the producer writes */
-    atomic_uint tail; /* next slot the consumer reads */
+    ring_t ring;
     atomic_uint dropped;
 } core_evq_t;
 
 typedef struct {
     uint8_t byte[CORE_RXQ_SIZE];
-    atomic_uint head;
-    atomic_uint tail;
+    ring_t ring;
     atomic_uint dropped;
 } core_rxq_t;
 

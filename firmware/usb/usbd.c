@@ -127,6 +127,7 @@ static void build_descriptors(usbd_device_t *dev) {
 void usbd_init(usbd_device_t *dev, const usbd_driver_t *drv, const usbd_config_t *cfg,
                const usbd_events_t *ev) {
     memset(dev, 0, sizeof(*dev));
+    ring_init(&dev->tx, dev->tx_buf, USBD_TX_RING, 1);
     dev->drv = drv;
     dev->cfg = *cfg;
     if (ev != NULL)
@@ -152,7 +153,7 @@ void usbd_serial_from_uid(const uint32_t uid[3], char out[25]) {
 static void tx_kick(usbd_device_t *dev) {
     if (dev->in_busy || dev->state != USBD_STATE_CONFIGURED || dev->halt_in)
         return;
-    if (dev->tx_count == 0) {
+    if (ring_empty(&dev->tx)) {
         if (dev->last_in_len == USBD_BULK_SIZE) { /* end the burst with a short packet */
             dev->last_in_len = 0;
             dev->in_busy = true;
@@ -160,12 +161,7 @@ static void tx_kick(usbd_device_t *dev) {
         }
         return;
     }
-    uint16_t n = 0;
-    while (n < USBD_BULK_SIZE && dev->tx_count > 0) {
-        dev->in_pkt[n++] = dev->tx[dev->tx_head];
-        dev->tx_head = (dev->tx_head + 1u) % USBD_TX_RING;
-        dev->tx_count--;
-    }
+    uint16_t n = (uint16_t)ring_get(&dev->tx, dev->in_pkt, USBD_BULK_SIZE);
     dev->last_in_len = n;
     dev->in_busy = true;
     dev->stats.tx_bytes += n;
@@ -175,11 +171,7 @@ static void tx_kick(usbd_device_t *dev) {
 size_t usbd_write(usbd_device_t *dev, const uint8_t *data, size_t len) {
     if (dev->state != USBD_STATE_CONFIGURED)
         return 0;
-    size_t room = USBD_TX_RING - dev->tx_count;
-    size_t n = len < room ? len : room;
-    for (size_t k = 0; k < n; k++)
-        dev->tx[(dev->tx_head + dev->tx_count + k) % USBD_TX_RING] = data[k];
-    dev->tx_count += n;
+    size_t n = ring_put(&dev->tx, data, len < USBD_TX_RING ? (uint32_t)len : USBD_TX_RING);
     if (n < len)
         dev->tx_refused = true;
     tx_kick(dev);
@@ -187,8 +179,7 @@ size_t usbd_write(usbd_device_t *dev, const uint8_t *data, size_t len) {
 }
 
 static void bulk_reset(usbd_device_t *dev) {
-    dev->tx_head = 0;
-    dev->tx_count = 0;
+    ring_clear(&dev->tx);
     dev->in_busy = false;
     dev->last_in_len = 0;
     dev->halt_in = false;
@@ -545,7 +536,7 @@ void usbd_in_done(usbd_device_t *dev, uint8_t ep) {
         dev->in_busy = false;
         bool refused = dev->tx_refused;
         tx_kick(dev);
-        if (refused && dev->tx_count < USBD_TX_RING) {
+        if (refused && ring_space(&dev->tx) > 0) {
             dev->tx_refused = false;
             if (dev->ev.on_tx_ready)
                 dev->ev.on_tx_ready(dev->ev.ctx);

@@ -16,6 +16,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "core/ring.h"
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -25,6 +27,7 @@ extern "C" {
 #define USBD_EP_BULK_IN 0x81u
 #define USBD_EP_BULK_OUT 0x01u
 #define USBD_TX_RING 1024u
+_Static_assert(RING_POW2(USBD_TX_RING), "bulk IN ring size");
 /* bRequest of the vendor request that returns the MS OS 2.0 descriptor set. */
 #define USBD_MS_VENDOR_CODE 0x20u
 /* Longest ASCII string of a usbd_config_t field, in characters. */
@@ -115,9 +118,8 @@ typedef struct {
     uint8_t bos_desc[33];
     uint8_t msos_desc[162];
     /* bulk IN stream */
-    uint8_t tx[USBD_TX_RING];
-    size_t tx_head;
-    size_t tx_count;
+    uint8_t tx_buf[USBD_TX_RING];
+    ring_t tx;
     bool in_busy;
     uint16_t last_in_len;
     bool tx_refused;

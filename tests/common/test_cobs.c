@@ -4,6 +4,7 @@
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
+#include <string.h>
 #include <cmocka.h>
 
 #include "common/vectors.h"
@@ -140,6 +141,52 @@ static void random_round_trips(void **state) {
     }
 }
 
+/* The stream encoder fed in runs of any length (a frame's header, payload and CRC) writes exactly
+ * what the one-buffer encoder writes, at exact fit too, and fails one byte short without
+ * writing past the buffer. */
+static void stream_in_pieces(void **state) {
+    (void)state;
+    uint32_t seed = 777;
+    static uint8_t raw[800], whole[900], piece[900];
+    for (int iter = 0; iter < 3000; iter++) {
+        size_t n = lcg(&seed) % sizeof raw;
+        int density = (int)(lcg(&seed) % 4);
+        for (size_t i = 0; i < n; i++) {
+            uint8_t b = (uint8_t)lcg(&seed);
+            raw[i] =
+                (density < 3 && (lcg(&seed) % (unsigned)(density * 60 + 2)) == 0) ? 0 : (b ? b : 1);
+        }
+        if (iter < 600) /* every length up to 599 with a run boundary on 254 */
+            for (size_t i = 0; i < n; i++)
+                raw[i] = (uint8_t)(i % 254 == 253 && iter % 2 ? 0 : 0x41);
+        size_t wl = 0;
+        assert_int_equal(proto_cobs_encode(raw, n, whole, sizeof whole, &wl), PROTO_OK);
+        for (size_t short_by = 0; short_by < 2; short_by++) { /* exact fit, one byte short */
+            size_t cap = wl - short_by;
+            memset(piece, 0xEE, sizeof piece);
+            proto_cobs_stream_t s;
+            proto_cobs_stream_init(&s, piece, cap);
+            size_t at = 0;
+            while (at < n) {
+                size_t run = 1 + lcg(&seed) % 300;
+                if (run > n - at)
+                    run = n - at;
+                proto_cobs_stream_put(&s, raw + at, run);
+                at += run;
+            }
+            size_t pl = 0;
+            if (short_by == 0) {
+                assert_int_equal(proto_cobs_stream_finish(&s, &pl), PROTO_OK);
+                assert_int_equal(pl, wl);
+                assert_memory_equal(piece, whole, wl);
+            } else {
+                assert_int_equal(proto_cobs_stream_finish(&s, &pl), PROTO_ERR_BUFFER);
+            }
+            assert_int_equal(piece[cap], 0xEE);
+        }
+    }
+}
+
 int main(void) {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(vectors_encode_and_decode),
@@ -148,6 +195,7 @@ int main(void) {
         cmocka_unit_test(malformed),
         cmocka_unit_test(in_place_decode),
         cmocka_unit_test(random_round_trips),
+        cmocka_unit_test(stream_in_pieces),
     };
     return cmocka_run_group_tests_name("cobs", tests, NULL, NULL);
 }

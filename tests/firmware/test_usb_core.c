@@ -565,7 +565,7 @@ static void test_bus_reset_drops_link(void **state) {
     assert_false(F.open_in || F.open_out);
     assert_int_equal(dev.state, USBD_STATE_DEFAULT);
     assert_int_equal(F.address, 0);
-    assert_int_equal(dev.tx_count, 0);
+    assert_int_equal(ring_used(&dev.tx), 0);
     /* An OUT packet after the reset is not delivered. */
     usbd_out(&dev, 0x01, data, 3);
     assert_int_equal(F.nrx, 0);

@@ -57,14 +57,14 @@ FIRMWARE_TARGETS += $(STM32_OUT)/fringe-trigger.elf $(STM32_OUT)/fringe-trigger.
 PORT_TEST_CFLAGS := -std=c11 -Wall -Wextra -Werror -Wshadow -g -O1 -Ifirmware -Itests
 PORT_TESTS       := $(BUILD)/tests/port/test_usb_core $(BUILD)/tests/port/test_usb_core_san \
                     $(BUILD)/tests/port/test_timebase
-$(BUILD)/tests/port/test_usb_core: tests/firmware/test_usb_core.c firmware/usb/usbd.c \
-		firmware/usb/usbd.h firmware/usb/usb_std.h
+USB_CORE_SRCS    := firmware/usb/usbd.c firmware/core/ring.c
+USB_CORE_HDRS    := firmware/usb/usbd.h firmware/usb/usb_std.h firmware/core/ring.h
+$(BUILD)/tests/port/test_usb_core: tests/firmware/test_usb_core.c $(USB_CORE_SRCS) $(USB_CORE_HDRS)
 	@mkdir -p $(@D)
-	$(CC) $(PORT_TEST_CFLAGS) -o $@ tests/firmware/test_usb_core.c firmware/usb/usbd.c -lcmocka
-$(BUILD)/tests/port/test_usb_core_san: tests/firmware/test_usb_core.c firmware/usb/usbd.c \
-		firmware/usb/usbd.h firmware/usb/usb_std.h
+	$(CC) $(PORT_TEST_CFLAGS) -o $@ tests/firmware/test_usb_core.c $(USB_CORE_SRCS) -lcmocka
+$(BUILD)/tests/port/test_usb_core_san: tests/firmware/test_usb_core.c $(USB_CORE_SRCS) $(USB_CORE_HDRS)
 	@mkdir -p $(@D)
-	$(CC) $(PORT_TEST_CFLAGS) $(SAN_FLAGS) -o $@ tests/firmware/test_usb_core.c firmware/usb/usbd.c -lcmocka
+	$(CC) $(PORT_TEST_CFLAGS) $(SAN_FLAGS) -o $@ tests/firmware/test_usb_core.c $(USB_CORE_SRCS) -lcmocka
 $(BUILD)/tests/port/test_timebase: $(STM32_DIR)/tests/test_timebase.c $(STM32_DIR)/timebase.h
 	@mkdir -p $(@D)
 	$(CC) $(PORT_TEST_CFLAGS) $(SAN_FLAGS) -o $@ $< -lcmocka

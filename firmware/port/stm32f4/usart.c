@@ -1,6 +1,7 @@
 /* USART1 transport on PB6 (TX) / PB7 (RX), 8N1 (the fallback link when USB is not used).
  * Reception: RXNE interrupt -> transport. Transmission: a ring drained by the TXE interrupt and,
  * where the interrupt does not exist (QEMU's model), by usart_poll() from the main loop. */
+#include "core/ring.h"
 #include "hal/hal.h"
 #include "port/stm32f4/board.h"
 #include "port/stm32f4/regs.h"
@@ -10,8 +11,9 @@
 #define PIN_TX 6u
 #define PIN_RX 7u
 
-static uint8_t tx_ring[TX_RING];
-static volatile uint32_t tx_head, tx_tail; /* head: next to send; tail: next free */
+_Static_assert(RING_POW2(TX_RING), "transmit ring size");
+static uint8_t tx_buf[TX_RING];
+static ring_t tx; /* producer: usart_write(); consumer: tx_pump(), both with interrupts masked */
 static volatile bool tx_refused;
 volatile uint32_t usart_rx_errors;
 
@@ -33,7 +35,7 @@ void usart_init(uint32_t pclk_hz, uint32_t baud) {
     USART_BRR(USART1_BASE) = (pclk_hz + baud / 2u) / baud;
     USART_CR2(USART1_BASE) = 0;
     USART_CR3(USART1_BASE) = 0;
-    tx_head = tx_tail = 0;
+    ring_init(&tx, tx_buf, TX_RING, 1);
     USART_CR1(USART1_BASE) = USART_CR1_UE | USART_CR1_TE | USART_CR1_RE | USART_CR1_RXNEIE;
     NVIC_IPR_BYTE(IRQ_USART1) = BOARD_IRQ_PRIORITY;
     NVIC_ISER(IRQ_USART1 / 32u) = 1u << (IRQ_USART1 % 32u);
@@ -41,15 +43,16 @@ void usart_init(uint32_t pclk_hz, uint32_t baud) {
 
 /* Moves bytes from the ring to the data register while it is empty. Interrupts masked. */
 static void tx_pump(void) {
-    while (tx_head != tx_tail && (USART_SR(USART1_BASE) & USART_SR_TXE)) {
-        USART_DR(USART1_BASE) = tx_ring[tx_head % TX_RING];
-        tx_head++;
+    const uint8_t *at;
+    while ((USART_SR(USART1_BASE) & USART_SR_TXE) && ring_peek(&tx, &at) > 0) {
+        USART_DR(USART1_BASE) = *at;
+        ring_skip(&tx, 1);
     }
-    if (tx_head == tx_tail)
+    if (ring_empty(&tx))
         USART_CR1(USART1_BASE) &= ~USART_CR1_TXEIE;
     else
         USART_CR1(USART1_BASE) |= USART_CR1_TXEIE;
-    if (tx_refused && tx_tail - tx_head < TX_RING / 2u) {
+    if (tx_refused && ring_used(&tx) < TX_RING / 2u) {
         tx_refused = false;
         transport_on_tx_ready(BOARD_LINK_USART);
     }
@@ -57,11 +60,7 @@ static void tx_pump(void) {
 
 size_t usart_write(const uint8_t *data, size_t len) {
     hal_irq_state_t s = hal_critical_enter();
-    size_t n = 0;
-    while (n < len && tx_tail - tx_head < TX_RING) {
-        tx_ring[tx_tail % TX_RING] = data[n++];
-        tx_tail++;
-    }
+    size_t n = ring_put(&tx, data, len < TX_RING ? (uint32_t)len : TX_RING);
     if (n < len)
         tx_refused = true;
     tx_pump();
@@ -76,10 +75,11 @@ void usart_poll(void) {
 }
 
 void usart_flush(void) {
-    for (uint32_t guard = 0; tx_head != tx_tail && guard < 2000000u; guard++) {
-        if (USART_SR(USART1_BASE) & USART_SR_TXE) {
-            USART_DR(USART1_BASE) = tx_ring[tx_head % TX_RING];
-            tx_head++;
+    const uint8_t *at;
+    for (uint32_t guard = 0; !ring_empty(&tx) && guard < 2000000u; guard++) {
+        if ((USART_SR(USART1_BASE) & USART_SR_TXE) && ring_peek(&tx, &at) > 0) {
+            USART_DR(USART1_BASE) = *at;
+            ring_skip(&tx, 1);
         }
     }
     for (uint32_t guard = 0; guard < 200000u && !(USART_SR(USART1_BASE) & USART_SR_TC); guard++) {

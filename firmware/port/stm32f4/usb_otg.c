@@ -290,7 +290,7 @@ size_t usb_port_write(const uint8_t *data, size_t len) {
 
 void usb_port_flush(void) {
     /* Give queued IN data up to ~50 ms to leave before a reset. */
-    for (uint32_t n = 0; n < 2000000u && usb.tx_count > 0 && usbd_configured(&usb); n++) {
+    for (uint32_t n = 0; n < 2000000u && !ring_empty(&usb.tx) && usbd_configured(&usb); n++) {
     }
 }
 
