@@ -7,6 +7,7 @@
  *   - edge capture can be enabled but no edge ever arrives (no GPIO model). */
 #include "hal/hal.h"
 #include "port/stm32f4/board.h"
+#include "port/stm32f4/pins.h"
 #include "port/stm32f4/regs.h"
 #include "port/stm32f4/timebase.h"
 
@@ -35,12 +36,12 @@ volatile uint32_t timer_capture_overruns;
 
 void timer_init(uint32_t timer_clock_hz) {
     RCC_APB1ENR |= RCC_APB1ENR_TIM5EN;
-    TIM_CR1(TIM5_BASE) = 0;
-    TIM_PSC(TIM5_BASE) = timer_clock_hz / BOARD_TICK_HZ - 1u;
-    TIM_ARR(TIM5_BASE) = 0xFFFFFFFFu;
-    TIM_EGR(TIM5_BASE) = TIM_EGR_UG;
-    TIM_CNT(TIM5_BASE) = 0;
-    TIM_CR1(TIM5_BASE) = TIM_CR1_CEN;
+    TIM_CR1(BOARD_TIMEBASE) = 0;
+    TIM_PSC(BOARD_TIMEBASE) = timer_clock_hz / BOARD_TICK_HZ - 1u;
+    TIM_ARR(BOARD_TIMEBASE) = 0xFFFFFFFFu;
+    TIM_EGR(BOARD_TIMEBASE) = TIM_EGR_UG;
+    TIM_CNT(BOARD_TIMEBASE) = 0;
+    TIM_CR1(BOARD_TIMEBASE) = TIM_CR1_CEN;
     tb_state = 0;
 }
 
@@ -50,7 +51,7 @@ uint32_t hal_clock_hz(void) {
 
 uint64_t hal_clock_now(void) {
     hal_irq_state_t s = hal_critical_enter();
-    uint64_t t = timebase_track(&tb_state, TIM_CNT(TIM5_BASE));
+    uint64_t t = timebase_track(&tb_state, TIM_CNT(BOARD_TIMEBASE));
     hal_critical_exit(s);
     return t;
 }

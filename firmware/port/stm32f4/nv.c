@@ -23,17 +23,6 @@ __attribute__((section(".noinit"))) static uint32_t nv_ram[NV_SIZE / 4u];
 #else
 #define NV_SIZE (128u * 1024u)
 #define NV_BASE 0x080E0000u
-#define FLASH_KEYR REG32(FLASH_IF_BASE + 0x04u)
-#define FLASH_SR REG32(FLASH_IF_BASE + 0x0Cu)
-#define FLASH_CR REG32(FLASH_IF_BASE + 0x10u)
-#define FLASH_SR_BSY (1u << 16)
-#define FLASH_SR_ERRORS 0xF2u /* PGSERR PGPERR PGAERR WRPERR OPERR */
-#define FLASH_CR_PG (1u << 0)
-#define FLASH_CR_SER (1u << 1)
-#define FLASH_CR_SNB_SHIFT 3u
-#define FLASH_CR_PSIZE_X32 (2u << 8)
-#define FLASH_CR_STRT (1u << 16)
-#define FLASH_CR_LOCK (1u << 31)
 #endif
 
 static uint32_t rd32(uint32_t addr) {
@@ -124,8 +113,8 @@ ram_program(volatile uint32_t *dst, const uint32_t *w, uint32_t count) {
 
 static void unlock(void) {
     if (FLASH_CR & FLASH_CR_LOCK) {
-        FLASH_KEYR = 0x45670123u;
-        FLASH_KEYR = 0xCDEF89ABu;
+        FLASH_KEYR = FLASH_KEY1;
+        FLASH_KEYR = FLASH_KEY2;
     }
     FLASH_SR = FLASH_SR_ERRORS; /* clear old error flags (write 1) */
 }

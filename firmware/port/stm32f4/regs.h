@@ -1,12 +1,22 @@
 /* STM32F405/407 register map used by the board port: addresses, offsets and bit positions taken
  * from the reference manual (RM0090) and the Cortex-M4 architecture. Only what the port touches.
- * Every access goes through the REG32 accessors so the port has one place for volatile access. */
+ * Every access goes through the REG32 / REG8 accessors so the port has one place for volatile
+ * access (and host tests can replace it with a fake register file). */
 #ifndef FRINGE_STM32F4_REGS_H
 #define FRINGE_STM32F4_REGS_H
 
 #include <stdint.h>
 
+#ifdef FRINGE_REGS_FAKE
+/* Host unit tests of the port: every register access goes to a fake register file. */
+volatile uint32_t *fake_reg32(uint32_t addr);
+volatile uint8_t *fake_reg8(uint32_t addr);
+#define REG32(addr) (*fake_reg32((uint32_t)(addr)))
+#define REG8(addr) (*fake_reg8((uint32_t)(addr)))
+#else
 #define REG32(addr) (*(volatile uint32_t *)(uintptr_t)(addr))
+#define REG8(addr) (*(volatile uint8_t *)(uintptr_t)(addr))
+#endif
 
 /* ---- Memory map ---------------------------------------------------------------------------- */
 #define FLASH_MEM_BASE 0x08000000u
@@ -76,6 +86,7 @@
 #define RCC_APB1ENR_TIM5EN (1u << 3)
 #define RCC_APB1ENR_PWREN (1u << 28)
 #define RCC_APB2ENR_USART1EN (1u << 4)
+#define RCC_APB2ENR_SYSCFGEN (1u << 14)
 
 #define RCC_CSR_LSION (1u << 0)
 #define RCC_CSR_LSIRDY (1u << 1)
@@ -136,6 +147,7 @@
 #define TIM_CCR2(base) REG32((base) + 0x38u)
 #define TIM_CCR3(base) REG32((base) + 0x3Cu)
 #define TIM_CCR4(base) REG32((base) + 0x40u)
+#define TIM_CCR(base, ch) REG32((base) + 0x34u + 4u * ((ch)-1u)) /* channel 1..4 */
 
 #define TIM_CR1_CEN (1u << 0)
 #define TIM_CR1_UDIS (1u << 1)
@@ -143,22 +155,27 @@
 #define TIM_CR1_OPM (1u << 3)
 #define TIM_CR1_ARPE (1u << 7)
 #define TIM_DIER_UIE (1u << 0)
-#define TIM_DIER_CC1IE (1u << 1)
-#define TIM_DIER_CC2IE (1u << 2)
+#define TIM_DIER_CCIE(ch) (1u << (ch)) /* channel 1..4 */
 #define TIM_SR_UIF (1u << 0)
-#define TIM_SR_CC1IF (1u << 1)
-#define TIM_SR_CC2IF (1u << 2)
-#define TIM_SR_CC1OF (1u << 9)
-#define TIM_SR_CC2OF (1u << 10)
+#define TIM_SR_CCIF(ch) (1u << (ch))        /* compare match / capture, channel 1..4 */
+#define TIM_SR_CCOF(ch) (1u << ((ch) + 8u)) /* capture overrun, channel 1..4 */
 #define TIM_EGR_UG (1u << 0)
+#define TIM_EGR_CCG(ch) (1u << (ch)) /* software compare / capture event, channel 1..4 */
 /* CCMR1 channel 1 in [7:0], channel 2 in [15:8]; same layout for CCMR2 (channels 3, 4). */
+#define TIM_CCMR_CH_SHIFT(ch) (((ch)-1u) % 2u * 8u) /* the channel's byte in its CCMR */
 #define TIM_CCMR_CCS_OUTPUT 0x0u
 #define TIM_CCMR_CCS_TI_SAME 0x1u /* input capture from the channel's own pin */
 #define TIM_CCMR_OCM_SHIFT 4u
+#define TIM_CCMR_OCM_MASK 0x7u
+#define TIM_CCMR_OCM_FROZEN 0x0u
+#define TIM_CCMR_OCM_SET_ACTIVE 0x1u   /* on match */
+#define TIM_CCMR_OCM_SET_INACTIVE 0x2u /* on match */
 #define TIM_CCMR_OCM_FORCE_INACTIVE 0x4u
+#define TIM_CCMR_OCM_FORCE_ACTIVE 0x5u
 #define TIM_CCMR_OCM_PWM1 0x6u
 #define TIM_CCMR_OCM_PWM2 0x7u
 #define TIM_CCMR_ICF_SHIFT 4u
+#define TIM_CCMR_ICF_CK_INT_N8 0x3u /* input filter: 8 samples at f_CK_INT */
 /* CCER: 4 bits per channel: CCxE (enable), CCxP (polarity), -, CCxNP. */
 #define TIM_CCER_CCE(ch) (1u << (4u * ((ch)-1u)))
 #define TIM_CCER_CCP(ch) (1u << (4u * ((ch)-1u) + 1u))
@@ -184,6 +201,26 @@
 #define USART_CR1_TXEIE (1u << 7)
 #define USART_CR1_UE (1u << 13)
 
+/* ---- Flash interface: programming and erase ---------------------------------------------- */
+#define FLASH_KEYR REG32(FLASH_IF_BASE + 0x04u)
+#define FLASH_SR REG32(FLASH_IF_BASE + 0x0Cu)
+#define FLASH_CR REG32(FLASH_IF_BASE + 0x10u)
+#define FLASH_KEY1 0x45670123u
+#define FLASH_KEY2 0xCDEF89ABu
+#define FLASH_SR_BSY (1u << 16)
+#define FLASH_SR_ERRORS 0xF2u /* PGSERR PGPERR PGAERR WRPERR OPERR */
+#define FLASH_CR_PG (1u << 0)
+#define FLASH_CR_SER (1u << 1)
+#define FLASH_CR_SNB_SHIFT 3u
+#define FLASH_CR_PSIZE_X32 (2u << 8)
+#define FLASH_CR_STRT (1u << 16)
+#define FLASH_CR_LOCK (1u << 31)
+
+/* ---- SYSCFG -------------------------------------------------------------------------------- */
+#define SYSCFG_BASE 0x40013800u
+#define SYSCFG_MEMRMP REG32(SYSCFG_BASE + 0x00u)
+#define SYSCFG_MEMRMP_SYSTEM_FLASH 0x1u /* MEM_MODE: system memory (the ROM) at 0 */
+
 /* ---- IWDG ---------------------------------------------------------------------------------- */
 #define IWDG_KR REG32(IWDG_BASE + 0x00u)
 #define IWDG_PR REG32(IWDG_BASE + 0x04u)
@@ -205,7 +242,7 @@
 #define NVIC_ISER(n) REG32(0xE000E100u + 4u * (n))
 #define NVIC_ICER(n) REG32(0xE000E180u + 4u * (n))
 #define NVIC_ICPR(n) REG32(0xE000E280u + 4u * (n))
-#define NVIC_IPR_BYTE(irq) (*(volatile uint8_t *)(uintptr_t)(0xE000E400u + (irq)))
+#define NVIC_IPR_BYTE(irq) REG8(0xE000E400u + (irq))
 #define SCB_VTOR REG32(0xE000ED08u)
 #define SCB_AIRCR REG32(0xE000ED0Cu)
 #define SCB_AIRCR_VECTKEY (0x05FAu << 16)

@@ -17,14 +17,11 @@ void Reset_Handler(void);
 void Default_Handler(void);
 void HardFault_Handler(void);
 
-#define SYSCFG_MEMRMP REG32(0x40013800u)
-#define RCC_APB2ENR_SYSCFGEN (1u << 14)
-
 __attribute__((noreturn)) static void jump_to_system_memory(void) {
     /* Map system memory at 0 as the ROM expects, then take its stack pointer and entry. */
     RCC_APB2ENR |= RCC_APB2ENR_SYSCFGEN;
     (void)RCC_APB2ENR;
-    SYSCFG_MEMRMP = 0x1u;
+    SYSCFG_MEMRMP = SYSCFG_MEMRMP_SYSTEM_FLASH;
     uint32_t sp = REG32(SYSTEM_MEMORY_BASE);
     uint32_t entry = REG32(SYSTEM_MEMORY_BASE + 4u);
     __asm__ volatile("msr msp, %0\n\tbx %1" ::"r"(sp), "r"(entry) : "memory");

@@ -56,7 +56,7 @@ FIRMWARE_TARGETS += $(STM32_OUT)/fringe-trigger.elf $(STM32_OUT)/fringe-trigger.
 # ---- host unit tests of the port (plain and ASan+UBSan) ----
 PORT_TEST_CFLAGS := -std=c11 -Wall -Wextra -Werror -Wshadow -g -O1 -Ifirmware -Itests
 PORT_TESTS       := $(BUILD)/tests/port/test_usb_core $(BUILD)/tests/port/test_usb_core_san \
-                    $(BUILD)/tests/port/test_timebase
+                    $(BUILD)/tests/port/test_timebase $(BUILD)/tests/port/test_timer
 USB_CORE_SRCS    := firmware/usb/usbd.c firmware/core/ring.c
 USB_CORE_HDRS    := firmware/usb/usbd.h firmware/usb/usb_std.h firmware/core/ring.h
 $(BUILD)/tests/port/test_usb_core: tests/firmware/test_usb_core.c $(USB_CORE_SRCS) $(USB_CORE_HDRS)
@@ -65,6 +65,11 @@ $(BUILD)/tests/port/test_usb_core: tests/firmware/test_usb_core.c $(USB_CORE_SRC
 $(BUILD)/tests/port/test_usb_core_san: tests/firmware/test_usb_core.c $(USB_CORE_SRCS) $(USB_CORE_HDRS)
 	@mkdir -p $(@D)
 	$(CC) $(PORT_TEST_CFLAGS) $(SAN_FLAGS) -o $@ tests/firmware/test_usb_core.c $(USB_CORE_SRCS) -lcmocka
+# timer.c on a fake register file (FRINGE_REGS_FAKE routes REG32 / REG8 to the test), ASan+UBSan.
+$(BUILD)/tests/port/test_timer: $(STM32_DIR)/tests/test_timer.c $(STM32_DIR)/timer.c $(STM32_DIR)/pins.h \
+		$(STM32_DIR)/regs.h $(STM32_DIR)/board.h $(STM32_DIR)/timebase.h
+	@mkdir -p $(@D)
+	$(CC) $(PORT_TEST_CFLAGS) $(SAN_FLAGS) -DFRINGE_REGS_FAKE -o $@ $< $(STM32_DIR)/timer.c -lcmocka
 $(BUILD)/tests/port/test_timebase: $(STM32_DIR)/tests/test_timebase.c $(STM32_DIR)/timebase.h
 	@mkdir -p $(@D)
 	$(CC) $(PORT_TEST_CFLAGS) $(SAN_FLAGS) -o $@ $< -lcmocka

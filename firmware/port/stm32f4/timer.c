@@ -1,10 +1,9 @@
-/* Timebase, alarm, hardware pulses and input capture on TIM5 and TIM2 (hal_clock.h, hal_timer.h).
- *
- * TIM5 (32-bit) is the timebase; its update interrupt counts wraps into the high word.
- *   CH1 capture CAM_STROBE (PA0), CH2 capture PROJ_VSYNC (PA1), both edges;
- *   CH3 compare output CAM_TRIG (PA2); CH4 compare without pin: the core alarm.
- * TIM2 (32-bit) runs from the same clock and prescaler, started in the same instant:
- *   CH2 compare output PROJ_TRIG (PB3), CH3 compare output PAT_LATCH (PB10).
+/* Timebase, alarm, hardware pulses and input capture (hal_clock.h, hal_timer.h) on the timers
+ * and channels of the pin map (pins.h: board_pins, board_timers, BOARD_TIMEBASE, BOARD_ALARM_*).
+ * On this board: TIM5 (32-bit) is the timebase, its update interrupt counts wraps into the high
+ * word; CH1 / CH2 capture CAM_STROBE / PROJ_VSYNC (both edges), CH3 is CAM_TRIG, CH4 (no pin)
+ * the core alarm; TIM2 (32-bit, same clock and prescaler, started in the same instant) has
+ * PROJ_TRIG on CH2 and PAT_LATCH on CH3.
  * A pulse is two compare matches: "set active on match" at start, then, from the match interrupt,
  * "set inactive on match" at start + width, so both edges are placed by the hardware on the tick.
  * A pulse shorter than the interrupt latency is finished by polling the counter in the interrupt
@@ -16,11 +15,11 @@
 #include "port/stm32f4/regs.h"
 #include "port/stm32f4/timebase.h"
 
-#define OCM_FROZEN 0x0u
-#define OCM_SET_ACTIVE 0x1u
-#define OCM_SET_INACTIVE 0x2u
-#define OCM_FORCE_INACTIVE 0x4u
-#define OCM_FORCE_ACTIVE 0x5u
+#define OCM_FROZEN TIM_CCMR_OCM_FROZEN
+#define OCM_SET_ACTIVE TIM_CCMR_OCM_SET_ACTIVE
+#define OCM_SET_INACTIVE TIM_CCMR_OCM_SET_INACTIVE
+#define OCM_FORCE_INACTIVE TIM_CCMR_OCM_FORCE_INACTIVE
+#define OCM_FORCE_ACTIVE TIM_CCMR_OCM_FORCE_ACTIVE
 /* Below this many ticks of remaining width the interrupt waits for the release itself. */
 #define SPIN_TICKS 8u
 /* Compare values further ahead than this are reached in two steps (wrap-safe). */
@@ -48,8 +47,8 @@ uint32_t hal_clock_hz(void) {
 }
 
 static uint64_t now_locked(void) {
-    uint32_t lo = TIM_CNT(TIM5_BASE);
-    bool uif = (TIM_SR(TIM5_BASE) & TIM_SR_UIF) != 0;
+    uint32_t lo = TIM_CNT(BOARD_TIMEBASE);
+    bool uif = (TIM_SR(BOARD_TIMEBASE) & TIM_SR_UIF) != 0;
     return timebase_compose(tb_hi, lo, uif);
 }
 
@@ -64,34 +63,42 @@ uint32_t hal_timer_min_lead(void) {
     return MIN_LEAD_TICKS;
 }
 
-static void set_ocm(uint32_t tim, unsigned ch, uint32_t mode) {
-    volatile uint32_t *ccmr = ch <= 2 ? &TIM_CCMR1(tim) : &TIM_CCMR2(tim);
-    unsigned shift = ((ch - 1u) % 2u) * 8u + TIM_CCMR_OCM_SHIFT;
-    *ccmr = (*ccmr & ~(0x7u << shift)) | (mode << shift);
+static volatile uint32_t *ccmr(uint32_t tim, unsigned ch) {
+    return ch <= 2 ? &TIM_CCMR1(tim) : &TIM_CCMR2(tim);
 }
 
-static volatile uint32_t *ccr(uint32_t tim, unsigned ch) {
-    return (volatile uint32_t *)(uintptr_t)(tim + 0x34u + 4u * (ch - 1u));
+static void set_ocm(uint32_t tim, unsigned ch, uint32_t mode) {
+    unsigned shift = TIM_CCMR_CH_SHIFT(ch) + TIM_CCMR_OCM_SHIFT;
+    *ccmr(tim, ch) = (*ccmr(tim, ch) & ~(TIM_CCMR_OCM_MASK << shift)) | (mode << shift);
+}
+
+/* Input capture from the channel's own pin, filter 8 samples at f_CK_INT / 1. */
+static void set_capture_input(uint32_t tim, unsigned ch) {
+    uint32_t cfg = TIM_CCMR_CCS_TI_SAME | (TIM_CCMR_ICF_CK_INT_N8 << TIM_CCMR_ICF_SHIFT);
+    *ccmr(tim, ch) =
+        (*ccmr(tim, ch) & ~(0xFFu << TIM_CCMR_CH_SHIFT(ch))) | (cfg << TIM_CCMR_CH_SHIFT(ch));
 }
 
 static void irq_enable_ch(uint32_t tim, unsigned ch, bool on) {
     if (on)
-        TIM_DIER(tim) |= 1u << ch;
+        TIM_DIER(tim) |= TIM_DIER_CCIE(ch);
     else
-        TIM_DIER(tim) &= ~(1u << ch);
+        TIM_DIER(tim) &= ~TIM_DIER_CCIE(ch);
 }
 
 static void clear_flag(uint32_t tim, uint32_t flags) {
     TIM_SR(tim) = ~flags; /* rc_w0: writing 1 leaves a flag alone */
 }
 
+static void map_channels(void);
+
 void timer_init(uint32_t timer_clock_hz) {
+    map_channels();
     RCC_APB1ENR |= RCC_APB1ENR_TIM2EN | RCC_APB1ENR_TIM5EN;
     (void)RCC_APB1ENR;
     uint32_t psc = timer_clock_hz / BOARD_TICK_HZ - 1u;
-    const uint32_t tims[2] = {TIM2_BASE, TIM5_BASE};
-    for (unsigned k = 0; k < 2; k++) {
-        uint32_t t = tims[k];
+    for (unsigned k = 0; k < BOARD_TIMER_COUNT; k++) {
+        uint32_t t = board_timers[k].base;
         TIM_CR1(t) = 0;
         TIM_DIER(t) = 0;
         TIM_PSC(t) = psc;
@@ -103,25 +110,29 @@ void timer_init(uint32_t timer_clock_hz) {
         TIM_CNT(t) = 0;
         TIM_SR(t) = 0;
     }
-    /* Input capture from the channel's own pin, filter 8 samples at f_CK_INT / 1. */
-    TIM_CCMR1(TIM5_BASE) = (TIM_CCMR_CCS_TI_SAME | (0x3u << TIM_CCMR_ICF_SHIFT)) |
-                           ((TIM_CCMR_CCS_TI_SAME | (0x3u << TIM_CCMR_ICF_SHIFT)) << 8);
-    set_ocm(TIM5_BASE, 3, OCM_FORCE_INACTIVE);
-    set_ocm(TIM5_BASE, 4, OCM_FROZEN);
-    set_ocm(TIM2_BASE, 2, OCM_FORCE_INACTIVE);
-    set_ocm(TIM2_BASE, 3, OCM_FORCE_INACTIVE);
-    TIM_CCER(TIM5_BASE) = TIM_CCER_CCE(3);
-    TIM_CCER(TIM2_BASE) = TIM_CCER_CCE(2) | TIM_CCER_CCE(3);
-    TIM_DIER(TIM5_BASE) = TIM_DIER_UIE;
-    NVIC_IPR_BYTE(IRQ_TIM5) = BOARD_IRQ_PRIORITY;
-    NVIC_IPR_BYTE(IRQ_TIM2) = BOARD_IRQ_PRIORITY;
-    NVIC_ISER(IRQ_TIM5 / 32u) = 1u << (IRQ_TIM5 % 32u);
-    NVIC_ISER(IRQ_TIM2 / 32u) = 1u << (IRQ_TIM2 % 32u);
-    /* Start both in the same instant: consecutive writes with interrupts masked. The two
+    /* Inputs capture, outputs start forced inactive with their compare output enabled. */
+    for (unsigned l = 0; l < HAL_LINE_COUNT; l++) {
+        const pin_t *p = &board_pins[l];
+        if (p->timer == 0)
+            continue;
+        if (hal_line_is_output((hal_line_t)l)) {
+            set_ocm(p->timer, p->ch, OCM_FORCE_INACTIVE);
+            TIM_CCER(p->timer) |= TIM_CCER_CCE(p->ch);
+        } else {
+            set_capture_input(p->timer, p->ch);
+        }
+    }
+    set_ocm(BOARD_ALARM_TIMER, BOARD_ALARM_CH, OCM_FROZEN);
+    TIM_DIER(BOARD_TIMEBASE) = TIM_DIER_UIE;
+    for (unsigned k = 0; k < BOARD_TIMER_COUNT; k++)
+        NVIC_IPR_BYTE(board_timers[k].irq) = BOARD_IRQ_PRIORITY;
+    for (unsigned k = 0; k < BOARD_TIMER_COUNT; k++)
+        NVIC_ISER(board_timers[k].irq / 32u) = 1u << (board_timers[k].irq % 32u);
+    /* Start all in the same instant: consecutive writes with interrupts masked. The
      * prescalers are then a few bus cycles apart, far below one tick. */
     hal_irq_state_t s = hal_critical_enter();
-    TIM_CR1(TIM5_BASE) = TIM_CR1_CEN;
-    TIM_CR1(TIM2_BASE) = TIM_CR1_CEN;
+    for (unsigned k = 0; k < BOARD_TIMER_COUNT; k++)
+        TIM_CR1(board_timers[k].base) = TIM_CR1_CEN;
     hal_critical_exit(s);
 }
 
@@ -150,17 +161,22 @@ bool timer_pulse_active(int line) {
 }
 
 void timer_all_idle(void) {
-    for (unsigned l = HAL_LINE_PAT_LATCH; l < HAL_OUTPUT_COUNT; l++) {
+    for (unsigned l = 0; l < HAL_OUTPUT_COUNT; l++) {
         const pin_t *p = &board_pins[l];
+        if (p->timer == 0)
+            continue; /* plain GPIO: gpio.c idles it */
         irq_enable_ch(p->timer, p->ch, false);
         set_ocm(p->timer, p->ch, OCM_FORCE_INACTIVE);
         pulses[l].state = P_IDLE;
     }
-    TIM_CCER(TIM5_BASE) &= ~(TIM_CCER_CCE(1) | TIM_CCER_CCE(2));
-    irq_enable_ch(TIM5_BASE, 1, false);
-    irq_enable_ch(TIM5_BASE, 2, false);
-    capture_on[HAL_LINE_PROJ_VSYNC] = false;
-    capture_on[HAL_LINE_CAM_STROBE] = false;
+    for (unsigned l = HAL_OUTPUT_COUNT; l < HAL_LINE_COUNT; l++) {
+        const pin_t *p = &board_pins[l];
+        if (p->timer == 0)
+            continue;
+        TIM_CCER(p->timer) &= ~TIM_CCER_CCE(p->ch);
+        irq_enable_ch(p->timer, p->ch, false);
+        capture_on[l] = false;
+    }
 }
 
 /* ---- pulses --------------------------------------------------------------------------------- */
@@ -180,14 +196,14 @@ hal_status_t hal_pulse_schedule(hal_line_t line, uint64_t start, uint32_t width)
     } else {
         pl->start = start;
         pl->end = start + width;
-        clear_flag(p->timer, 1u << p->ch);
+        clear_flag(p->timer, TIM_SR_CCIF(p->ch));
         if (start - now >= FAR_TICKS) {
             pl->state = P_FAR;
             set_ocm(p->timer, p->ch, OCM_FORCE_INACTIVE);
-            *ccr(p->timer, p->ch) = (uint32_t)(start - FAR_TICKS / 2u);
+            TIM_CCR(p->timer, p->ch) = (uint32_t)(start - FAR_TICKS / 2u);
         } else {
             pl->state = P_ARMED;
-            *ccr(p->timer, p->ch) = (uint32_t)start;
+            TIM_CCR(p->timer, p->ch) = (uint32_t)start;
             set_ocm(p->timer, p->ch, OCM_SET_ACTIVE);
         }
         irq_enable_ch(p->timer, p->ch, true);
@@ -204,14 +220,14 @@ static void pulse_match(hal_line_t line) {
         case P_FAR:
             if (pl->start - now < FAR_TICKS) {
                 pl->state = P_ARMED;
-                *ccr(p->timer, p->ch) = (uint32_t)pl->start;
+                TIM_CCR(p->timer, p->ch) = (uint32_t)pl->start;
                 set_ocm(p->timer, p->ch, OCM_SET_ACTIVE);
             }
             break;
         case P_ARMED: {
             /* The hardware has just asserted the line at `start`: program the release. */
             uint32_t end = (uint32_t)pl->end;
-            *ccr(p->timer, p->ch) = end;
+            TIM_CCR(p->timer, p->ch) = end;
             set_ocm(p->timer, p->ch, OCM_SET_INACTIVE);
             int32_t left = (int32_t)(end - TIM_CNT(p->timer));
             if (left <= 0) {
@@ -247,12 +263,12 @@ static void alarm_program(uint64_t now) {
     uint64_t target = alarm_at;
     if (target > now && target - now >= FAR_TICKS)
         target = now + FAR_TICKS / 2u;
-    TIM_CCR4(TIM5_BASE) = (uint32_t)target;
-    clear_flag(TIM5_BASE, 1u << 4);
-    irq_enable_ch(TIM5_BASE, 4, true);
+    TIM_CCR(BOARD_ALARM_TIMER, BOARD_ALARM_CH) = (uint32_t)target;
+    clear_flag(BOARD_ALARM_TIMER, TIM_SR_CCIF(BOARD_ALARM_CH));
+    irq_enable_ch(BOARD_ALARM_TIMER, BOARD_ALARM_CH, true);
     /* A target already reached (or passed while programming) fires through a software event. */
-    if ((int32_t)((uint32_t)target - TIM_CNT(TIM5_BASE)) <= 0)
-        TIM_EGR(TIM5_BASE) = 1u << 4; /* CC4G */
+    if ((int32_t)((uint32_t)target - TIM_CNT(BOARD_ALARM_TIMER)) <= 0)
+        TIM_EGR(BOARD_ALARM_TIMER) = TIM_EGR_CCG(BOARD_ALARM_CH);
 }
 
 void hal_alarm_set(uint64_t at) {
@@ -266,28 +282,29 @@ void hal_alarm_set(uint64_t at) {
 void hal_alarm_cancel(void) {
     hal_irq_state_t s = hal_critical_enter();
     alarm_armed = false;
-    irq_enable_ch(TIM5_BASE, 4, false);
-    clear_flag(TIM5_BASE, 1u << 4);
+    irq_enable_ch(BOARD_ALARM_TIMER, BOARD_ALARM_CH, false);
+    clear_flag(BOARD_ALARM_TIMER, TIM_SR_CCIF(BOARD_ALARM_CH));
     hal_critical_exit(s);
 }
 
 /* ---- capture -------------------------------------------------------------------------------- */
 
 hal_status_t hal_capture_enable(hal_line_t line, bool enable) {
-    if (line != HAL_LINE_PROJ_VSYNC && line != HAL_LINE_CAM_STROBE)
+    if ((unsigned)line >= HAL_LINE_COUNT || hal_line_is_output(line) || board_pins[line].timer == 0)
         return HAL_ERR_ARG;
-    unsigned ch = board_pins[line].ch;
+    const uint32_t tim = board_pins[line].timer;
+    const unsigned ch = board_pins[line].ch;
     hal_irq_state_t s = hal_critical_enter();
     capture_on[line] = enable;
     uint32_t bits = TIM_CCER_CCE(ch) | TIM_CCER_CCP(ch) | TIM_CCER_CCNP(ch); /* both edges */
     if (enable) {
-        (void)*ccr(TIM5_BASE, ch); /* drop a stale capture */
-        clear_flag(TIM5_BASE, (1u << ch) | (1u << (ch + 8u)));
-        TIM_CCER(TIM5_BASE) |= bits;
-        irq_enable_ch(TIM5_BASE, ch, true);
+        (void)TIM_CCR(tim, ch); /* drop a stale capture */
+        clear_flag(tim, TIM_SR_CCIF(ch) | TIM_SR_CCOF(ch));
+        TIM_CCER(tim) |= bits;
+        irq_enable_ch(tim, ch, true);
     } else {
-        irq_enable_ch(TIM5_BASE, ch, false);
-        TIM_CCER(TIM5_BASE) &= ~bits;
+        irq_enable_ch(tim, ch, false);
+        TIM_CCER(tim) &= ~bits;
     }
     hal_critical_exit(s);
     return HAL_OK;
@@ -295,11 +312,11 @@ hal_status_t hal_capture_enable(hal_line_t line, bool enable) {
 
 static void capture_event(hal_line_t line, uint64_t now) {
     const pin_t *p = &board_pins[line];
-    uint32_t sr = TIM_SR(TIM5_BASE);
-    uint32_t cap = *ccr(TIM5_BASE, p->ch); /* reading clears CCxIF */
-    if (sr & (1u << (p->ch + 8u))) {
+    uint32_t sr = TIM_SR(p->timer);
+    uint32_t cap = TIM_CCR(p->timer, p->ch); /* reading clears CCxIF */
+    if (sr & TIM_SR_CCOF(p->ch)) {
         timer_capture_overruns++;
-        clear_flag(TIM5_BASE, 1u << (p->ch + 8u));
+        clear_flag(p->timer, TIM_SR_CCOF(p->ch));
     }
     if (!capture_on[line])
         return;
@@ -311,49 +328,69 @@ static void capture_event(hal_line_t line, uint64_t now) {
 
 /* ---- interrupts ----------------------------------------------------------------------------- */
 
-void TIM5_IRQHandler(void);
-void TIM2_IRQHandler(void);
+/* The line on each timer's channel (pins.h), -1 where none; filled by timer_init(). */
+static int8_t channel_line[BOARD_TIMER_COUNT][5];
 
-void TIM5_IRQHandler(void) {
-    uint32_t sr = TIM_SR(TIM5_BASE) & TIM_DIER(TIM5_BASE);
-    if (sr & TIM_SR_UIF) {
-        clear_flag(TIM5_BASE, TIM_SR_UIF);
+static void map_channels(void) {
+    for (unsigned k = 0; k < BOARD_TIMER_COUNT; k++)
+        for (unsigned ch = 0; ch < 5; ch++)
+            channel_line[k][ch] = -1;
+    for (unsigned l = 0; l < HAL_LINE_COUNT; l++)
+        for (unsigned k = 0; k < BOARD_TIMER_COUNT; k++)
+            if (board_pins[l].timer == board_timers[k].base)
+                channel_line[k][board_pins[l].ch] = (int8_t)l;
+}
+
+static void alarm_event(uint64_t now) {
+    if (!alarm_armed)
+        return;
+    if (now >= alarm_at) {
+        alarm_armed = false;
+        irq_enable_ch(BOARD_ALARM_TIMER, BOARD_ALARM_CH, false);
+        board_events_posted = 1;
+        core_isr_alarm(now);
+    } else {
+        alarm_program(now);
+    }
+}
+
+/* One timer's interrupt: the timebase's wrap first, then channels 1..4 in order: a capture, a
+ * pulse's compare match, or the alarm. */
+static void timer_irq(uint32_t tim) {
+    unsigned k = 0;
+    while (k + 1u < BOARD_TIMER_COUNT && board_timers[k].base != tim)
+        k++;
+    uint32_t sr = TIM_SR(tim) & TIM_DIER(tim);
+    if (tim == BOARD_TIMEBASE && (sr & TIM_SR_UIF)) {
+        clear_flag(tim, TIM_SR_UIF);
         tb_hi++;
     }
     uint64_t now = now_locked();
-    if (sr & (1u << 1))
-        capture_event(HAL_LINE_CAM_STROBE, now);
-    if (sr & (1u << 2))
-        capture_event(HAL_LINE_PROJ_VSYNC, now);
-    if (sr & (1u << 3)) {
-        clear_flag(TIM5_BASE, 1u << 3);
-        pulse_match(HAL_LINE_CAM_TRIG);
-    }
-    if (sr & (1u << 4)) {
-        clear_flag(TIM5_BASE, 1u << 4);
-        if (alarm_armed) {
-            if (now >= alarm_at) {
-                alarm_armed = false;
-                irq_enable_ch(TIM5_BASE, 4, false);
-                board_events_posted = 1;
-                core_isr_alarm(now);
-            } else {
-                alarm_program(now);
-            }
+    for (unsigned ch = 1; ch <= 4; ch++) {
+        if (!(sr & TIM_SR_CCIF(ch)))
+            continue;
+        int line = channel_line[k][ch];
+        if (tim == BOARD_ALARM_TIMER && ch == BOARD_ALARM_CH) {
+            clear_flag(tim, TIM_SR_CCIF(ch));
+            alarm_event(now);
+        } else if (line >= 0 && !hal_line_is_output((hal_line_t)line)) {
+            capture_event((hal_line_t)line, now); /* reading the capture clears the flag */
+        } else if (line >= 0) {
+            clear_flag(tim, TIM_SR_CCIF(ch));
+            pulse_match((hal_line_t)line);
         }
     }
 }
 
+void TIM5_IRQHandler(void);
+void TIM2_IRQHandler(void);
+
+void TIM5_IRQHandler(void) {
+    timer_irq(TIM5_BASE);
+}
+
 void TIM2_IRQHandler(void) {
-    uint32_t sr = TIM_SR(TIM2_BASE) & TIM_DIER(TIM2_BASE);
-    if (sr & (1u << 2)) {
-        clear_flag(TIM2_BASE, 1u << 2);
-        pulse_match(HAL_LINE_PROJ_TRIG);
-    }
-    if (sr & (1u << 3)) {
-        clear_flag(TIM2_BASE, 1u << 3);
-        pulse_match(HAL_LINE_PAT_LATCH);
-    }
+    timer_irq(TIM2_BASE);
 }
 
 void board_idle_poll(void) {

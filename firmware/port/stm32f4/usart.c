@@ -4,12 +4,10 @@
 #include "core/ring.h"
 #include "hal/hal.h"
 #include "port/stm32f4/board.h"
+#include "port/stm32f4/pins.h"
 #include "port/stm32f4/regs.h"
 
 #define TX_RING 1024u
-#define USART_AF 7u
-#define PIN_TX 6u
-#define PIN_RX 7u
 
 _Static_assert(RING_POW2(TX_RING), "transmit ring size");
 static uint8_t tx_buf[TX_RING];
@@ -18,18 +16,18 @@ static volatile bool tx_refused;
 volatile uint32_t usart_rx_errors;
 
 static void pin_af(unsigned pin) {
-    uint32_t b = GPIOB_BASE;
+    uint32_t b = BOARD_USART_PORT;
     GPIO_MODER(b) = (GPIO_MODER(b) & ~(0x3u << (2u * pin))) | (GPIO_MODE_AF << (2u * pin));
     GPIO_PUPDR(b) = (GPIO_PUPDR(b) & ~(0x3u << (2u * pin))) | (GPIO_PULL_UP << (2u * pin));
-    GPIO_AFRL(b) = (GPIO_AFRL(b) & ~(0xFu << (4u * pin))) | (USART_AF << (4u * pin));
+    GPIO_AFRL(b) = (GPIO_AFRL(b) & ~(0xFu << (4u * pin))) | (BOARD_USART_AF << (4u * pin));
 }
 
 void usart_init(uint32_t pclk_hz, uint32_t baud) {
     RCC_AHB1ENR |= RCC_AHB1ENR_GPIOBEN;
     RCC_APB2ENR |= RCC_APB2ENR_USART1EN;
     (void)RCC_APB2ENR;
-    pin_af(PIN_TX);
-    pin_af(PIN_RX);
+    pin_af(BOARD_USART_TX_PIN);
+    pin_af(BOARD_USART_RX_PIN);
     USART_CR1(USART1_BASE) = 0;
     /* Oversampling by 16: BRR = f_pclk / baud, mantissa and fraction in one rounded value. */
     USART_BRR(USART1_BASE) = (pclk_hz + baud / 2u) / baud;

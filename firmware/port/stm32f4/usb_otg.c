@@ -6,6 +6,7 @@
 #include "core/core.h"
 #include "hal/hal.h"
 #include "port/stm32f4/board.h"
+#include "port/stm32f4/pins.h"
 #include "port/stm32f4/regs.h"
 #include "usb/usbd.h"
 
@@ -232,12 +233,14 @@ void usb_port_init(void) {
     RCC_AHB1ENR |= RCC_AHB1ENR_GPIOAEN;
     RCC_AHB2ENR |= RCC_AHB2ENR_OTGFSEN;
     (void)RCC_AHB2ENR;
-    for (unsigned pin = 11; pin <= 12; pin++) { /* DM, DP: AF10 */
-        GPIO_MODER(GPIOA_BASE) =
-            (GPIO_MODER(GPIOA_BASE) & ~(0x3u << (2u * pin))) | (GPIO_MODE_AF << (2u * pin));
-        GPIO_OSPEEDR(GPIOA_BASE) |= 0x3u << (2u * pin);
-        GPIO_AFRH(GPIOA_BASE) =
-            (GPIO_AFRH(GPIOA_BASE) & ~(0xFu << (4u * (pin - 8u)))) | (10u << (4u * (pin - 8u)));
+    const unsigned usb_pins[2] = {BOARD_USB_DM_PIN, BOARD_USB_DP_PIN}; /* both >= 8: AFRH */
+    for (unsigned k = 0; k < 2; k++) {
+        const uint32_t b = BOARD_USB_PORT;
+        const unsigned pin = usb_pins[k];
+        GPIO_MODER(b) = (GPIO_MODER(b) & ~(0x3u << (2u * pin))) | (GPIO_MODE_AF << (2u * pin));
+        GPIO_OSPEEDR(b) |= 0x3u << (2u * pin);
+        GPIO_AFRH(b) =
+            (GPIO_AFRH(b) & ~(0xFu << (4u * (pin - 8u)))) | (BOARD_USB_AF << (4u * (pin - 8u)));
     }
     GUSBCFG |= GUSBCFG_PHYSEL;
     for (uint32_t n = 0; n < RESET_LOOPS && !(GRSTCTL & GRSTCTL_AHBIDL); n++) {
