@@ -1,9 +1,12 @@
 # Host (C++17): library of every module under host/src/<module>/, the two programs, their tests.
 # Conventions (no edits needed when adding files):
 #   host/src/<module>/*.cpp      -> $(BUILD)/lib/libfringe_host.a
-#   host/src/<module>/*.cl       -> embedded: `extern const char fringe_cl_<file>[];` (see ocl_sources.hpp)
+#   host/src/<module>/*.cl       -> embedded: `extern const char fringe_cl_<file>[];`, declared in
+#                                   the .cpp that builds it (tools/embed-cl.sh writes the array)
 #   host/app/fringe/*.cpp        -> $(BUILD)/bin/fringe   (subcommands register themselves)
 #   host/app/fringed/*.cpp       -> $(BUILD)/bin/fringed
+#   tests/support/*.cpp          -> $(BUILD)/lib/libfringe_testsupport.a: test doubles (the fake
+#                                   trigger controller, simulated ROM bootloaders); tests only
 #   tests/host/test_*.cpp        -> $(BUILD)/tests/host/test_*  (cmocka), run by `make test`
 #   tests/bench/bench_*.cpp      -> $(BUILD)/bench/bench_*      run by `make bench`
 
@@ -30,6 +33,10 @@ FRINGED_SRCS   := $(wildcard host/app/fringed/*.cpp)
 FRINGE_OBJS    := $(patsubst host/%.cpp,$(BUILD)/obj/host/%.o,$(FRINGE_SRCS))
 FRINGED_OBJS   := $(patsubst host/%.cpp,$(BUILD)/obj/host/%.o,$(FRINGED_SRCS))
 
+TEST_SUPPORT_SRCS := $(wildcard tests/support/*.cpp)
+TEST_SUPPORT_OBJS := $(patsubst tests/support/%.cpp,$(BUILD)/obj/tests/support/%.o,$(TEST_SUPPORT_SRCS))
+TEST_SUPPORT_LIB  := $(BUILD)/lib/libfringe_testsupport.a
+
 HOST_TEST_SRCS := $(wildcard tests/host/test_*.cpp)
 HOST_TEST_BINS := $(patsubst tests/host/%.cpp,$(BUILD)/tests/host/%,$(HOST_TEST_SRCS))
 HOST_BENCH_SRCS:= $(wildcard tests/bench/bench_*.cpp)
@@ -53,6 +60,13 @@ $(HOST_LIB): $(HOST_OBJS)
 	@mkdir -p $(@D)
 	rm -f $@ && ar rcs $@ $^
 
+$(BUILD)/obj/tests/support/%.o: tests/support/%.cpp
+	@mkdir -p $(@D)
+	$(CXX) $(HOST_CXXFLAGS) -Itests -c $< -o $@
+$(TEST_SUPPORT_LIB): $(TEST_SUPPORT_OBJS)
+	@mkdir -p $(@D)
+	rm -f $@ && ar rcs $@ $^
+
 $(BUILD)/bin/fringe: $(FRINGE_OBJS) $(HOST_LIB) $(COMMON_HOST_LIB)
 	@mkdir -p $(@D)
 	$(CXX) -o $@ $(FRINGE_OBJS) $(HOST_LIB) $(COMMON_HOST_LIB) $(HOST_LIBS)
@@ -60,9 +74,10 @@ $(BUILD)/bin/fringed: $(FRINGED_OBJS) $(HOST_LIB) $(COMMON_HOST_LIB)
 	@mkdir -p $(@D)
 	$(CXX) -o $@ $(FRINGED_OBJS) $(HOST_LIB) $(COMMON_HOST_LIB) $(HOST_LIBS)
 
-$(BUILD)/tests/host/%: tests/host/%.cpp $(HOST_LIB) $(COMMON_HOST_LIB)
+$(BUILD)/tests/host/%: tests/host/%.cpp $(TEST_SUPPORT_LIB) $(HOST_LIB) $(COMMON_HOST_LIB)
 	@mkdir -p $(@D)
-	$(CXX) $(HOST_CXXFLAGS) -Itests -o $@ $< $(HOST_LIB) $(COMMON_HOST_LIB) $(HOST_LIBS)
+	$(CXX) $(HOST_CXXFLAGS) -Itests -o $@ $< $(TEST_SUPPORT_LIB) $(HOST_LIB) $(COMMON_HOST_LIB) \
+	    $(HOST_LIBS)
 $(BUILD)/bench/%: tests/bench/%.cpp $(HOST_LIB) $(COMMON_HOST_LIB)
 	@mkdir -p $(@D)
 	$(CXX) $(HOST_CXXFLAGS) -Itests -o $@ $< $(HOST_LIB) $(COMMON_HOST_LIB) $(HOST_LIBS)
@@ -89,4 +104,4 @@ bench-host: $(HOST_BENCH_BINS)
 	@for b in $(HOST_BENCH_BINS); do echo "=== $$b"; $$b || exit 1; done
 BENCH_TARGETS += bench-host
 
--include $(HOST_OBJS:.o=.d) $(FRINGE_OBJS:.o=.d) $(FRINGED_OBJS:.o=.d)
+-include $(HOST_OBJS:.o=.d) $(FRINGE_OBJS:.o=.d) $(FRINGED_OBJS:.o=.d) $(TEST_SUPPORT_OBJS:.o=.d)

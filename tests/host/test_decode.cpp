@@ -265,7 +265,7 @@ void patterns_command_writes_a_set(void **) {
     r = run("patterns --method ftp --period 10 --gamma 2.2 --projector 320x200 --out " + dir + "2");
     assert_int_equal(r.rc, 0);
     expect_one_line_error(run("patterns --method zigzag --projector 320x200 --out " + dir),
-                          "unknown method 'zigzag'", "bad method");
+                          "unknown method \"zigzag\"", "bad method");
     expect_one_line_error(run("patterns --method psp --projector 320 --out " + dir), "WxH",
                           "bad size");
     expect_one_line_error(

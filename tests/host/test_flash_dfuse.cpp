@@ -3,7 +3,7 @@
 // upload, manifest), including its error states, a device that vanishes mid-download, a
 // verify mismatch, a wrong chip, and a corrupted image that must be refused before any erase.
 #include "flash/dfuse.hpp"
-#include "flash/fake_bootloaders.hpp"
+#include "support/fake_bootloaders.hpp"
 #include "flash/image.hpp"
 
 #include <cstdio>

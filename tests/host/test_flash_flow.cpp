@@ -2,7 +2,7 @@
 // checked before anything is contacted, the running firmware is asked for its bootloader, the
 // DFU device is programmed and verified; the UART path drives BOOT0/NRST; failures never end
 // in a success report.
-#include "flash/fake_bootloaders.hpp"
+#include "support/fake_bootloaders.hpp"
 #include "flash/flasher.hpp"
 
 #include <cstdio>

@@ -4,7 +4,7 @@
 // answering mid-write, a flash that does not keep what was written, and a corrupted image
 // that must be refused before anything is erased.
 #include "flash/an3155.hpp"
-#include "flash/fake_bootloaders.hpp"
+#include "support/fake_bootloaders.hpp"
 #include "flash/image.hpp"
 
 #include <cstring>

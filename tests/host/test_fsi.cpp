@@ -385,12 +385,12 @@ void test_cli_end_to_end(void **) {
         av.push_back(a.data());
     assert_int_equal(fsi::decode_main(int(av.size()), av.data()), 0);
     for (const char *f : {"cloud.ply", "depth.png", "report.json", "direct.png", "global.png",
-                          "ratio.png", "probe_80_60.png"})
+                          "ratio.png", "reasons.png", "probe_80_60.png"})
         assert_true(fs::exists(odir + "/" + f));
     std::ifstream rep(odir + "/report.json");
     const nlohmann::json j = nlohmann::json::parse(rep);
     assert_true(j["method"] == "fsi-local");
-    assert_true(j["points"].get<long>() > 160 * 120 / 2);
+    assert_true(j["point_count"].get<long>() > 160 * 120 / 2);
     assert_true(j["peak_memory_kib"].get<long>() > 0);
     // The plane at 300 mm: the probe pixel's depth.
     // Bad input: a missing frame, a bad option, a missing directory.

@@ -2,7 +2,7 @@
 // idempotent requests, re-sending of unreadable requests, timeouts, upload with CRC commit, the
 // event stream with gaps, logs, and a vanishing device. Also link URI parsing.
 #include "link/client.hpp"
-#include "link/fake_device.hpp"
+#include "support/fake_device.hpp"
 #include "link/transport.hpp"
 #include "scan/bench.hpp"
 

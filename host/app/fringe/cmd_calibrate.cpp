@@ -2,6 +2,8 @@
 // --guided, a guided capture through fringed (calib-pose per board pose, then calib-finish).
 #include "command.hpp"
 
+#include "core/options.hpp"
+
 #include "calib/cli.hpp"
 #include "core/error.hpp"
 #include "daemon/server.hpp"
@@ -50,13 +52,7 @@ int guided_main(int argc, char **argv) {
             return argv[++i];
         };
         auto integer = [&](long lo, long hi) {
-            const std::string v = value();
-            char *end = nullptr;
-            const long x = std::strtol(v.c_str(), &end, 10);
-            if (v.empty() || *end || x < lo || x > hi)
-                throw Error(a + " must be an integer " + std::to_string(lo) + ".." +
-                            std::to_string(hi) + ", got '" + v + "'");
-            return static_cast<int>(x);
+            return static_cast<int>(fringe::options::integer(a, value(), lo, hi));
         };
         if (a == "--help" || a == "-h") {
             std::fputs(kGuidedHelp, stdout);

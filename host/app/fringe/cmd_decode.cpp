@@ -4,6 +4,7 @@
 #include "fsi/cli.hpp"
 
 #include "core/error.hpp"
+#include "decode/device.hpp"
 #include "decode/pipeline.hpp"
 #include "io/atomic.hpp"
 
@@ -16,7 +17,7 @@ using fringe::Error;
 
 const char *kUsage =
     "usage: fringe decode --patterns DIR --frames DIR --calib FILE --out DIR\n"
-    "                     [--device auto|opencl|cpu-ref]\n"
+    "                     [--device auto|opencl|cpu-ref]   (cpu: the same as cpu-ref)\n"
     "writes OUT/cloud.ply, depth.png (+ depth16.png in 0.1 mm, depth.tiff in mm), phase.png,\n"
     "quality.png, reasons.png and report.json\n";
 
@@ -45,15 +46,7 @@ int run(int argc, char **argv) {
         } else if (a == "--out") {
             job.out_dir = value();
         } else if (a == "--device") {
-            const std::string d = value();
-            if (d == "auto")
-                job.device = fringe::decode::Device::Auto;
-            else if (d == "opencl")
-                job.device = fringe::decode::Device::OpenCL;
-            else if (d == "cpu-ref")
-                job.device = fringe::decode::Device::CpuRef;
-            else
-                throw Error("--device: expected auto, opencl or cpu-ref, got '" + d + "'");
+            job.device = fringe::decode::parse_device(value(), "--device");
         } else {
             throw Error("unknown option '" + a + "' (see fringe decode --help)");
         }

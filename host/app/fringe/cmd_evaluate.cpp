@@ -1,6 +1,8 @@
 // `fringe evaluate`: accuracy of a point cloud against the truth of a rendered scene.
 #include "command.hpp"
 
+#include "core/options.hpp"
+
 #include "core/error.hpp"
 #include "eval/evaluate.hpp"
 #include "io/outputs.hpp"
@@ -78,10 +80,9 @@ int run(int argc, char **argv) {
         } else if (a == "--json") {
             json_out = value("--json");
         } else if (a == "--outlier") {
-            std::string v = value("--outlier");
-            char *end = nullptr;
-            outlier = std::strtod(v.c_str(), &end);
-            if (end == v.c_str() || *end || !(outlier > 0))
+            const std::string v = value("--outlier");
+            outlier = fringe::options::number("--outlier", v);
+            if (!(outlier > 0))
                 throw Error("--outlier: '" + v + "' is not a positive number");
         } else {
             throw Error("unknown option '" + a + "' (see fringe evaluate --help)");

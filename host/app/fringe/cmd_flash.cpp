@@ -1,6 +1,8 @@
 // `fringe flash IMAGE`: update the trigger controller's firmware (host/src/flash/flasher.hpp).
 #include "command.hpp"
 
+#include "core/options.hpp"
+
 #include "flash/flasher.hpp"
 
 #include <cstdio>
@@ -27,11 +29,7 @@ void usage(FILE *out) {
 }
 
 int parse_int(const char *opt, const char *v) {
-    char *end = nullptr;
-    long x = std::strtol(v, &end, 10);
-    if (!*v || *end || x < 0 || x > 100000000)
-        throw fringe::Error(std::string(opt) + ": '" + v + "' is not a valid number");
-    return (int)x;
+    return static_cast<int>(fringe::options::integer(opt, v, 0, 100000000));
 }
 
 int run(int argc, char **argv) {

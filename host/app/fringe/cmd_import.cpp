@@ -4,6 +4,8 @@
 // or renamed. Decode afterwards with --frames pointing at the foreign folder.
 #include "command.hpp"
 
+#include "core/options.hpp"
+
 #include "core/error.hpp"
 #include "geometry/foreign_calibration.hpp"
 #include "io/bounded_read.hpp"
@@ -56,13 +58,7 @@ const char *kUsage =
     "  decode with one of ours (fringe calibrate).\n";
 
 int parse_int(const std::string &opt, const std::string &v, int lo, int hi) {
-    char *end = nullptr;
-    errno = 0;
-    const long long x = std::strtoll(v.c_str(), &end, 10);
-    if (v.empty() || *end || errno == ERANGE || x < lo || x > hi)
-        throw Error(opt + ": '" + v + "' must be an integer " + std::to_string(lo) + ".." +
-                    std::to_string(hi));
-    return static_cast<int>(x);
+    return static_cast<int>(fringe::options::integer(opt, v, lo, hi));
 }
 
 void parse_size(const std::string &v, int &w, int &h) {

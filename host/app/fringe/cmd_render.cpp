@@ -2,6 +2,8 @@
 // and a calibration, with the ground truth; or writes the standard rig's calibration.
 #include "command.hpp"
 
+#include "core/options.hpp"
+
 #include "core/error.hpp"
 #include "core/json_text.hpp"
 #include "geometry/calibration.hpp"
@@ -55,21 +57,11 @@ const char *kUsage =
     "  --write-rig FILE        write the standard rig calibration and exit\n";
 
 double parse_double(const char *opt, const char *s) {
-    char *end = nullptr;
-    errno = 0;
-    const double v = std::strtod(s, &end);
-    if (end == s || *end != '\0' || errno == ERANGE || !std::isfinite(v))
-        throw Error(std::string(opt) + ": '" + s + "' is not a number");
-    return v;
+    return fringe::options::number(opt, s);
 }
 
 long long parse_int(const char *opt, const char *s) {
-    char *end = nullptr;
-    errno = 0;
-    const long long v = std::strtoll(s, &end, 10);
-    if (end == s || *end != '\0' || errno == ERANGE)
-        throw Error(std::string(opt) + ": '" + s + "' is not an integer");
-    return v;
+    return fringe::options::integer(opt, s);
 }
 
 std::vector<std::string> read_manifest(const std::string &dir, cv::Size &projector) {

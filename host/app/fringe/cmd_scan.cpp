@@ -3,6 +3,10 @@
 #include "command.hpp"
 
 #include "core/error.hpp"
+#include "core/options.hpp"
+#include "core/progress.hpp"
+#include "decode/device.hpp"
+#include "patterns/methods.hpp"
 #include "daemon/config.hpp"
 #include "daemon/server.hpp"
 #include "scan/job.hpp"
@@ -30,13 +34,13 @@ void usage(FILE *out) {
     std::fprintf(
         out,
         "usage: fringe scan --method M --out DIR [options]\n"
-        "  --method M          psp, gray, gray-psp, heterodyne, ftp (default: the daemon's)\n"
+        "  --method M          %s (default: the daemon's)\n"
         "  --out DIR           scan folder to create (cloud.ply, depth.png, report.json)\n"
         "  --axes A            x, y or xy (default x)\n"
         "  --exposure-us N     camera exposure (CAM_TRIG width)\n"
         "  --period-us N       step period (default: the shortest the controller accepts + 10%%)\n"
         "  --max-retries N     retry rounds for steps without a trustworthy frame (default 3)\n"
-        "  --device D          decoder: auto, opencl, cpu (default auto)\n"
+        "  --device D          decoder: %s (default auto)\n"
         "  --keep-frames       also write DIR/frames/frame_NNNN.png\n"
         "  --overwrite         replace DIR if it exists\n"
         "  --quiet             no progress bar\n"
@@ -45,32 +49,9 @@ void usage(FILE *out) {
         "  --local             run in this process instead of through fringed; then also:\n"
         "    --config FILE       fringed settings file    --controller URI  (default sim)\n"
         "    --camera SPEC       (default sim)            --calibration FILE\n"
-        "    --set KEY=VALUE     any fringed setting\n");
+        "    --set KEY=VALUE     any fringed setting\n",
+        patterns::method_names(patterns::is_scannable).c_str(), decode::device_words());
 }
-
-class Bar {
-  public:
-    explicit Bar(bool on) : on_(on) {}
-    void show(const std::string &stage, int done, int total) {
-        if (!on_)
-            return;
-        const int width = 30;
-        int fill = total > 0 ? width * std::min(done, total) / total : 0;
-        std::string bar(static_cast<size_t>(fill), '#');
-        bar.resize(width, '.');
-        std::fprintf(stderr, "\r[%s] %-8s %d/%d ", bar.c_str(), stage.c_str(), done, total);
-        std::fflush(stderr);
-        shown_ = true;
-    }
-    void end() {
-        if (shown_)
-            std::fprintf(stderr, "\n");
-        shown_ = false;
-    }
-
-  private:
-    bool on_, shown_ = false;
-};
 
 int summary(bool ok, const json &report, const std::string &out, const std::string &error,
             double seconds) {
@@ -99,14 +80,7 @@ int run(int argc, char **argv) {
                 throw Error(a + ": needs a value");
             return argv[++i];
         };
-        auto integer = [&]() {
-            std::string v = value();
-            char *end = nullptr;
-            long x = std::strtol(v.c_str(), &end, 10);
-            if (v.empty() || *end)
-                throw Error(a + ": '" + v + "' is not an integer");
-            return x;
-        };
+        auto integer = [&]() { return options::integer(a, value()); };
         if (a == "--help" || a == "-h") {
             usage(stdout);
             return 0;
@@ -145,7 +119,7 @@ int run(int argc, char **argv) {
         throw Error("--out DIR is required");
     if (!local && (!config_path.empty() || !settings.empty()))
         throw Error("--config, --controller, --camera, --calibration and --set need --local");
-    Bar bar(!quiet && ::isatty(2));
+    ProgressBar bar(!quiet && ::isatty(2));
     auto t0 = std::chrono::steady_clock::now();
     auto secs = [&] {
         return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -1,6 +1,8 @@
 // `fringe view`: a shaded picture of a point cloud (PLY) from an oblique virtual camera.
 #include "command.hpp"
 
+#include "core/options.hpp"
+
 #include "core/error.hpp"
 #include "eval/evaluate.hpp"
 #include "eval/view.hpp"
@@ -22,11 +24,7 @@ const char *kUsage = "usage: fringe view --cloud cloud.ply --out view.png [--siz
                      "about the cloud's centre (defaults: 800x600, yaw 30, pitch 20).\n";
 
 double number(const std::string &opt, const std::string &v) {
-    char *end = nullptr;
-    double d = std::strtod(v.c_str(), &end);
-    if (end == v.c_str() || *end)
-        throw Error(opt + ": '" + v + "' is not a number");
-    return d;
+    return fringe::options::number(opt, v);
 }
 
 int run(int argc, char **argv) {

@@ -2,6 +2,7 @@
 #include "decode/pipeline.hpp"
 
 #include "core/error.hpp"
+#include "decode/report.hpp"
 #include "geometry/triangulate.hpp"
 #include "io/outputs.hpp"
 
@@ -223,14 +224,7 @@ std::string run_decode_job(const DecodeJob &job) {
     else
         rep["ray_gap_px"] = nullptr;
     rep["warnings"] = r.warnings;
-    nlohmann::json reasons;
-    std::vector<size_t> counts(kReasonCount, 0);
-    for (int y = 0; y < r.decoded.reason.rows; ++y)
-        for (int x = 0; x < r.decoded.reason.cols; ++x)
-            counts[std::min<size_t>(r.decoded.reason.at<unsigned char>(y, x), kReasonCount - 1)]++;
-    for (int i = 0; i < kReasonCount; ++i)
-        reasons[reason_name(static_cast<std::uint8_t>(i))] = counts[static_cast<size_t>(i)];
-    rep["pixels_by_reason"] = reasons;
+    rep["pixels_by_reason"] = pixels_by_reason(r.decoded.reason);
 
     if (!r.fit_error.empty()) {
         // No output folder: the report goes beside it, for the record.
@@ -268,12 +262,8 @@ std::string run_decode_job(const DecodeJob &job) {
     cv::Mat intensity, quality;
     r.decoded.intensity.convertTo(intensity, CV_32F, 1.0 / full);
     r.decoded.modulation.convertTo(quality, CV_32F, 1.0 / full);
-    const size_t n = io::write_ply((out / "cloud.ply").string(), r.points, intensity, quality);
-    cv::Mat depth(r.points.size(), CV_32F);
-    for (int y = 0; y < depth.rows; ++y)
-        for (int x = 0; x < depth.cols; ++x)
-            depth.at<float>(y, x) = r.points.at<cv::Vec3f>(y, x)[2];
-    const cv::Vec2d range = io::write_depth_pictures(job.out_dir, depth);
+    Report out_rep;
+    out_rep.geometry = write_geometry(job.out_dir, r.points, intensity, quality);
     // Phase picture: the absolute projector coordinate where decoded, else the wrapped phase.
     const cv::Mat &coord = r.decoded.proj_x.empty() ? r.decoded.proj_y : r.decoded.proj_x;
     const int extent = r.decoded.proj_x.empty() ? set.height : set.width;
@@ -285,18 +275,21 @@ std::string run_decode_job(const DecodeJob &job) {
     io::write_reason_png((out / "reasons.png").string(), r.decoded.reason);
     times.add("write_outputs", sw.elapsed_ms());
 
-    rep["point_count"] = n;
-    rep["depth_range_mm"] = {range[0], range[1]};
-    nlohmann::json st = nlohmann::json::object();
-    for (const auto &s : times.stages)
-        st[s.first] = s.second;
-    rep["timings_ms"] = st;
-    rep["total_ms"] = times.total_ms();
-    rep["peak_memory_kib"] = core::peak_rss_kib();
-    rep["outputs"] = {"cloud.ply", "depth.png",   "depth16.png", "depth.tiff",
-                      "phase.png", "quality.png", "reasons.png"};
-    const std::string text = rep.dump(2) + "\n";
-    io::write_text((out / "report.json").string(), text);
+    // The keys of every decode (decode/report.hpp) with this pipeline's own.
+    out_rep.method = rep["method"];
+    out_rep.version = set.version;
+    out_rep.device = r.device;
+    out_rep.frames = count;
+    out_rep.camera_width = frames.size().width;
+    out_rep.camera_height = frames.size().height;
+    out_rep.camera_bits = frames.bits;
+    out_rep.reason = r.decoded.reason;
+    out_rep.times = times;
+    out_rep.outputs = out_rep.geometry.files;
+    for (const char *f : {"phase.png", "quality.png", "reasons.png"})
+        out_rep.outputs.push_back(f);
+    out_rep.extra = rep;
+    const std::string text = write_report(job.out_dir, out_rep);
     return text;
 }
 

@@ -1,6 +1,7 @@
 // Firmware update orchestration (flasher.hpp).
 #include "flash/flasher.hpp"
 
+#include "core/progress.hpp"
 #include "link/client.hpp"
 #include "link/transport.hpp"
 
@@ -12,17 +13,8 @@
 namespace fringe::flash {
 
 void progress_bar(void *, const char *phase, std::size_t done, std::size_t total) {
-    const int width = 40;
-    int pct = total ? (int)(100.0 * (double)done / (double)total) : 100;
-    int fill = width * pct / 100;
-    char bar[width + 1];
-    for (int k = 0; k < width; k++)
-        bar[k] = k < fill ? '#' : '.';
-    bar[width] = 0;
-    std::fprintf(stderr, "\r%-7s[%s] %3d%%", phase, bar, pct);
-    if (done >= total)
-        std::fprintf(stderr, "\n");
-    std::fflush(stderr);
+    static ProgressBar bar(true);
+    bar.show(phase, static_cast<long>(done), static_cast<long>(total));
 }
 
 namespace {

@@ -44,7 +44,7 @@ FlashBackends default_backends();
 // the whole image was read back and matched.
 void flash_controller(const FlashOptions &opt, const FlashBackends &io = default_backends());
 
-// Terminal progress bar ("write  [########......]  57%"); ctx is ignored.
+// The terminal progress bar (core/progress.hpp) labelled with the phase; ctx is ignored.
 void progress_bar(void *ctx, const char *phase, std::size_t done, std::size_t total);
 
 } // namespace fringe::flash

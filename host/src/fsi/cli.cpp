@@ -3,11 +3,14 @@
 #include "fsi/cli.hpp"
 
 #include "core/error.hpp"
-#include "core/json_text.hpp"
+#include "core/options.hpp"
+#include "core/progress.hpp"
 #include "core/timer.hpp"
 #include "fsi/accumulator.hpp"
 #include "fsi/decode.hpp"
 #include "fsi/fsi_set.hpp"
+#include "decode/device.hpp"
+#include "decode/report.hpp"
 #include "geometry/calibration.hpp"
 #include "io/atomic.hpp"
 #include "io/frames.hpp"
@@ -22,7 +25,6 @@
 #include <filesystem>
 #include <map>
 #include <thread>
-#include <unistd.h>
 
 namespace fringe::fsi {
 
@@ -54,34 +56,17 @@ std::map<std::string, std::string> parse_options(int argc, char **argv,
 }
 
 int to_int(const std::string &key, const std::string &v, int lo, int hi) {
-    char *end = nullptr;
-    const long x = std::strtol(v.c_str(), &end, 10);
-    if (v.empty() || *end || x < lo || x > hi)
-        throw Error(key + ": \"" + v + "\" must be an integer in " + std::to_string(lo) + ".." +
-                    std::to_string(hi));
-    return static_cast<int>(x);
+    return static_cast<int>(options::integer(key, v, lo, hi));
 }
 double to_num(const std::string &key, const std::string &v, double lo, double hi) {
-    char *end = nullptr;
-    const double x = std::strtod(v.c_str(), &end);
-    if (v.empty() || *end || !std::isfinite(x) || x < lo || x > hi)
-        throw Error(key + ": \"" + v + "\" must be a number in [" + std::to_string(lo) + ", " +
-                    std::to_string(hi) + "]");
-    return x;
-}
-cv::Size to_size(const std::string &key, const std::string &v) {
-    int w = 0, h = 0;
-    char tail = 0;
-    if (std::sscanf(v.c_str(), "%dx%d%c", &w, &h, &tail) != 2 || w <= 0 || h <= 0)
-        throw Error(key + ": \"" + v + "\" must be WIDTHxHEIGHT");
-    return {w, h};
+    return options::number(key, v, lo, hi);
 }
 cv::Rect to_region(const std::string &key, const std::string &v) {
     int w = 0, h = 0, x = 0, y = 0;
     char tail = 0;
     if (std::sscanf(v.c_str(), "%dx%d+%d+%d%c", &w, &h, &x, &y, &tail) != 4 || w <= 0 || h <= 0 ||
         x < 0 || y < 0)
-        throw Error(key + ": \"" + v + "\" must be WIDTHxHEIGHT+X+Y");
+        throw Error(key + ": '" + v + "' must be WIDTHxHEIGHT+X+Y");
     return {x, y, w, h};
 }
 std::vector<cv::Point> to_probes(const std::string &v) {
@@ -102,17 +87,10 @@ std::vector<cv::Point> to_probes(const std::string &v) {
     return out;
 }
 
-bool g_tty = false;
+ProgressBar *g_bar = nullptr; // the command's bar while it runs
 void bar(const char *what, long done, long total) {
-    if (!g_tty || total <= 0)
-        return;
-    const int width = 30;
-    const int fill = static_cast<int>(width * done / total);
-    std::fprintf(stderr, "\r%-18s [%.*s%*s] %ld/%ld", what, fill, "##############################",
-                 width - fill, "", done, total);
-    if (done >= total)
-        std::fprintf(stderr, "\n");
-    std::fflush(stderr);
+    if (g_bar)
+        g_bar->show(what, done, total);
 }
 void pattern_bar(int done, int total) {
     bar("fsi patterns", done, total);
@@ -123,7 +101,7 @@ const char *usage_patterns =
     "[--block B] [--region WxH+X+Y] [--coarse-periods P1,P2,..] [--gamma G | --response FILE]";
 const char *usage_decode =
     "usage: fringe decode --patterns DIR --frames DIR --calib FILE --out DIR [--device "
-    "auto|opencl|cpu] [--estimator parabolic|floor-centroid|centroid] [--band PX] [--window R] "
+    "auto|opencl|cpu-ref] [--estimator parabolic|floor-centroid|centroid] [--band PX] [--window R] "
     "[--probe U,V]...";
 } // namespace
 
@@ -133,21 +111,17 @@ bool handles_patterns_dir(const std::string &dir) {
 
 int patterns_main(int argc, char **argv) {
     try {
-        g_tty = isatty(2);
+        ProgressBar progress;
+        g_bar = &progress;
         const auto o = parse_options(argc, argv,
                                      {"--method", "--projector", "--out", "--period", "--block",
                                       "--region", "--coarse-periods", "--gamma", "--response"});
         if (!o.count("--method") || !o.count("--projector") || !o.count("--out"))
             throw Error(usage_patterns);
         FsiOptions opt;
-        const std::string m = o.at("--method");
-        if (m == "fsi")
-            opt.method = Method::Full;
-        else if (m == "fsi-local")
-            opt.method = Method::Local;
-        else
-            throw Error("--method: \"" + m + "\" is not fsi or fsi-local");
-        const cv::Size proj = to_size("--projector", o.at("--projector"));
+        opt.method = parse_method(o.at("--method"), "--method");
+        const options::Size ps = options::size("--projector", o.at("--projector"));
+        const cv::Size proj(ps.width, ps.height);
         if (o.count("--period"))
             opt.period = to_int("--period", o.at("--period"), 1, 1024);
         if (o.count("--block"))
@@ -161,16 +135,8 @@ int patterns_main(int argc, char **argv) {
         if (o.count("--coarse-periods")) {
             if (opt.method != Method::Local)
                 throw Error("--coarse-periods: only for fsi-local");
-            std::string v = o.at("--coarse-periods");
-            size_t at = 0;
-            while (at < v.size()) {
-                size_t e = v.find(',', at);
-                if (e == std::string::npos)
-                    e = v.size();
-                opt.coarse_periods.push_back(
-                    to_num("--coarse-periods", v.substr(at, e - at), 2, 1e6));
-                at = e + 1;
-            }
+            for (const std::string &v : options::split(o.at("--coarse-periods")))
+                opt.coarse_periods.push_back(to_num("--coarse-periods", v, 2, 1e6));
         }
         patterns::Compensation comp;
         if (o.count("--gamma") && o.count("--response"))
@@ -237,7 +203,8 @@ void write_probe(const std::string &dir, const FsiSet &set, const Spectra &sp, c
 
 int decode_main(int argc, char **argv) {
     try {
-        g_tty = isatty(2);
+        ProgressBar progress;
+        g_bar = &progress;
         const auto o = parse_options(argc, argv,
                                      {"--patterns", "--frames", "--calib", "--out", "--device",
                                       "--estimator", "--band", "--window", "--probe"});
@@ -250,15 +217,8 @@ int decode_main(int argc, char **argv) {
         const geometry::Calibration calib = geometry::load_calibration(o.at("--calib"));
         FsiParams prm;
         decode::Device device = decode::Device::Auto;
-        if (o.count("--device")) {
-            const std::string d = o.at("--device");
-            if (d == "opencl")
-                device = decode::Device::OpenCL;
-            else if (d == "cpu" || d == "cpu-ref")
-                device = decode::Device::CpuRef;
-            else if (d != "auto")
-                throw Error("--device: \"" + d + "\" is not auto, opencl or cpu");
-        }
+        if (o.count("--device"))
+            device = decode::parse_device(o.at("--device"), "--device");
         if (o.count("--estimator"))
             prm.estimator = parse_estimator(o.at("--estimator"));
         if (o.count("--band"))
@@ -345,61 +305,53 @@ int decode_main(int argc, char **argv) {
         // Written aside and moved into place whole: a failure leaves no partial folder.
         io::OutputDir out_dir(o.at("--out"));
         const std::string out = out_dir.path();
-        cv::Mat depth(res.points.size(), CV_32F), quality(res.points.size(), CV_32F),
-            intensity(res.points.size(), CV_32F);
+        cv::Mat quality(res.points.size(), CV_32F), intensity(res.points.size(), CV_32F);
         const double full = sp.bits == 16 ? 65535.0 : 255.0;
-        for (int y = 0; y < depth.rows; ++y)
-            for (int x = 0; x < depth.cols; ++x) {
-                depth.at<float>(y, x) = res.points.at<cv::Vec3f>(y, x)[2];
+        for (int y = 0; y < quality.rows; ++y)
+            for (int x = 0; x < quality.cols; ++x) {
                 intensity.at<float>(y, x) =
                     float(std::clamp(res.direct.at<float>(y, x) / full, 0.0, 1.0));
                 const float r = res.ratio.at<float>(y, x);
                 quality.at<float>(y, x) = std::isfinite(r) ? std::clamp(r, 0.f, 1.f) : 0.f;
             }
-        const size_t npts = io::write_ply(out + "/cloud.ply", res.points, intensity, quality);
-        const cv::Vec2d range = io::write_depth_pictures(out, depth);
+        decode::Report rep;
+        rep.geometry = decode::write_geometry(out, res.points, intensity, quality, res.reason);
         double dmax = 0, gmax = 0;
         cv::minMaxLoc(res.direct, nullptr, &dmax);
         cv::minMaxLoc(res.global, nullptr, &gmax);
         io::write_scaled_png(out + "/direct.png", res.direct, 0, std::max(dmax, 1.0));
         io::write_scaled_png(out + "/global.png", res.global, 0, std::max(gmax, 1.0));
         io::write_scaled_png(out + "/ratio.png", res.ratio, 0, 1.0);
-        io::write_reason_png(out + "/reason.png", res.reason);
         json pj = json::array();
         for (const cv::Point &p : probes)
             write_probe(out, set, sp, res, p, pj);
         times.add("write", sw.elapsed_ms());
 
-        json rep;
-        rep["method"] = method_name(set.method);
-        rep["points"] = npts;
-        rep["device"] = res.device;
-        rep["estimator"] = estimator_name(prm.estimator);
-        rep["frames"] = n;
-        rep["grid"] = {set.grid_w, set.grid_h};
-        rep["block"] = set.block;
-        rep["coefficient_bytes"] = sp.bytes();
-        rep["depth_range_mm"] = {range[0], range[1]};
-        json st = json::object();
-        for (const auto &s : times.stages)
-            st[s.first + "_ms"] = s.second;
-        st["total_ms"] = times.total_ms();
-        rep["timings"] = st;
-        rep["peak_memory_kib"] = core::peak_rss_kib();
-        json reasons = json::object();
-        std::vector<long> counts(decode::kReasonCount, 0);
-        for (int y = 0; y < res.reason.rows; ++y)
-            for (int x = 0; x < res.reason.cols; ++x)
-                ++counts[std::min<size_t>(res.reason.at<uchar>(y, x), counts.size() - 1)];
-        for (size_t r = 0; r < counts.size(); ++r)
-            reasons[decode::reason_name(static_cast<uint8_t>(r))] = counts[r];
-        rep["reasons"] = reasons;
+        rep.method = method_name(set.method);
+        rep.version = set.version;
+        rep.device = res.device;
+        rep.frames = n;
+        rep.camera_width = res.reason.cols;
+        rep.camera_height = res.reason.rows;
+        rep.camera_bits = sp.bits;
+        rep.reason = res.reason;
+        rep.times = times;
+        rep.outputs = rep.geometry.files;
+        for (const char *f : {"direct.png", "global.png", "ratio.png"})
+            rep.outputs.push_back(f);
+        for (const auto &p : pj)
+            rep.outputs.push_back(p["picture"].get<std::string>());
+        rep.extra["estimator"] = estimator_name(prm.estimator);
+        rep.extra["grid"] = {set.grid_w, set.grid_h};
+        rep.extra["block"] = set.block;
+        rep.extra["coefficient_bytes"] = sp.bytes();
         if (!pj.empty())
-            rep["probes"] = pj;
-        io::write_text(out + "/report.json", json_text(rep, 2) + "\n");
+            rep.extra["probes"] = pj;
+        decode::write_report(out, rep);
         out_dir.commit();
         std::printf("%s: %zu points, %.0f ms, peak memory %ld MiB (%s)\n", method_name(set.method),
-                    npts, times.total_ms(), core::peak_rss_kib() / 1024, res.device.c_str());
+                    rep.geometry.point_count, times.total_ms(), core::peak_rss_kib() / 1024,
+                    res.device.c_str());
         return 0;
     } catch (const std::exception &e) {
         std::fprintf(stderr, "fringe decode: %s\n", e.what());

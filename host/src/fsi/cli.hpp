@@ -12,7 +12,7 @@ int patterns_main(int argc, char **argv);
 // `fringe decode --patterns DIR --frames DIR --calib FILE --out DIR [options]` for a manifest
 // whose method is fsi or fsi-local.
 int decode_main(int argc, char **argv);
-// Whether DIR/manifest.json is an FSI manifest (what the lead's dispatcher asks).
+// Whether DIR/manifest.json is an FSI manifest (how `fringe decode` picks this front end).
 bool handles_patterns_dir(const std::string &dir);
 
 } // namespace fringe::fsi

@@ -21,7 +21,7 @@ namespace fringe::fsi {
 
 // Subpixel estimators of the direct spot (README.md compares them on the translucent sphere).
 enum class Estimator {
-    Centroid,      // grayscale centroid of the (2r+1)^2 window (the seed's), no floor removal
+    Centroid,      // grayscale centroid of the (2r+1)^2 window (the FSI paper's), no floor removal
     FloorCentroid, // centroid of the window after subtracting the local floor (mean of the ring
                    // just outside the window), negative weights clipped
     Parabolic      // 1D three-point parabola per axis through the peak and its neighbours

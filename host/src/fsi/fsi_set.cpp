@@ -29,6 +29,22 @@ const char *method_name(Method m) {
     return m == Method::Full ? "fsi" : "fsi-local";
 }
 
+bool find_method(const std::string &name, Method &m) {
+    for (Method x : {Method::Full, Method::Local})
+        if (name == method_name(x)) {
+            m = x;
+            return true;
+        }
+    return false;
+}
+
+Method parse_method(const std::string &name, const std::string &where) {
+    Method m = Method::Local;
+    if (!find_method(name, m))
+        throw Error(where + ": \"" + name + "\" is not fsi or fsi-local");
+    return m;
+}
+
 int make_frequencies(int gw, int gh, std::vector<Frequency> &out) {
     out.clear();
     int plane = 0, frame = 0;
@@ -237,10 +253,9 @@ FsiSet parse_manifest(const std::string &text, const std::string &where) {
     if (!j.is_object())
         throw Error(where + ": the manifest must be a JSON object");
     const json &m = field(j, "method", where);
-    if (!m.is_string() || (m != "fsi" && m != "fsi-local"))
-        throw Error(where + ": field \"method\" must be \"fsi\" or \"fsi-local\"");
     FsiOptions opt;
-    opt.method = m == "fsi" ? Method::Full : Method::Local;
+    if (!m.is_string() || !find_method(m.get<std::string>(), opt.method))
+        throw Error(where + ": field \"method\" must be \"fsi\" or \"fsi-local\"");
     if (get_int(j, "version", where, 1, 1000) != 1)
         throw Error(where + ": unsupported manifest version (this decoder reads version 1)");
     const json &pj = field(j, "projector", where);
@@ -358,8 +373,9 @@ FsiSet load_manifest(const std::string &dir) {
 bool is_fsi_manifest(const std::string &dir) {
     try {
         const json j = json::parse(read_text(dir + "/manifest.json"));
-        return j.is_object() && j.contains("method") &&
-               (j["method"] == "fsi" || j["method"] == "fsi-local");
+        Method m;
+        return j.is_object() && j.contains("method") && j["method"].is_string() &&
+               find_method(j["method"].get<std::string>(), m);
     } catch (const std::exception &) {
         return false;
     }

@@ -23,6 +23,10 @@ namespace fringe::fsi {
 
 enum class Method { Full, Local }; // "fsi", "fsi-local"
 const char *method_name(Method m);
+// The method called `name` ("fsi", "fsi-local": rows of patterns/methods.hpp); false otherwise.
+bool find_method(const std::string &name, Method &m);
+// ... or throws fringe::Error "WHERE: "NAME" is not fsi or fsi-local".
+Method parse_method(const std::string &name, const std::string &where);
 
 // One projected frequency and where its coefficient is accumulated.
 struct Frequency {

@@ -1,6 +1,8 @@
 // Pattern generation and the manifest (write, parse, validate).
 #include "patterns/pattern_set.hpp"
 
+#include "patterns/methods.hpp"
+
 #include "core/error.hpp"
 #include "io/atomic.hpp"
 #include "io/bounded_read.hpp"
@@ -72,18 +74,9 @@ PhaseLevel make_level(Axis axis, double period, int steps, const std::string &al
 } // namespace
 
 const char *method_name(Method m) {
-    switch (m) {
-        case Method::Psp:
-            return "psp";
-        case Method::Gray:
-            return "gray";
-        case Method::GrayPsp:
-            return "gray-psp";
-        case Method::Heterodyne:
-            return "heterodyne";
-        case Method::Ftp:
-            return "ftp";
-    }
+    for (const auto &row : method_table())
+        if (row.family == Family::Structured && row.method == m)
+            return row.name;
     return "?";
 }
 const char *axis_name(Axis a) {
@@ -579,125 +572,93 @@ void parse_frames(const json &fr, PatternSet &s, int nframes, const std::string 
 }
 } // namespace
 
-PatternSet parse_manifest(const std::string &text, const std::string &where) {
-    json j;
-    try {
-        j = json::parse(text);
-    } catch (const std::exception &e) {
-        throw Error(where + ": not valid JSON (" + std::string(e.what()) + ")");
+namespace {
+// "levels": the phase levels, each checked against its algorithm.
+void parse_levels(const json &j, const std::string &where, PatternSet &s) {
+    const json &lv = j["levels"];
+    if (!lv.is_array())
+        throw Error(where + ": field \"levels\" must be an array");
+    for (size_t i = 0; i < lv.size(); ++i) {
+        const std::string w = where + ": levels[" + std::to_string(i) + "]";
+        PhaseLevel l;
+        l.axis = get_axis(lv[i], w);
+        l.period = get_num(lv[i], "period", w, 2.0, 1e6);
+        l.steps = get_int(lv[i], "steps", w, 3, 64);
+        l.algorithm = decode::parse_algorithm(get_str(lv[i], "algorithm", w), w);
+        decode::check_algorithm_steps(l.algorithm, l.steps, w);
+        const json &sh = field(lv[i], "shifts", w);
+        if (!sh.is_array() || static_cast<int>(sh.size()) != l.steps)
+            throw Error(w + ": field \"shifts\" must list " + std::to_string(l.steps) + " numbers");
+        const auto nominal = decode::algorithm_shifts(l.algorithm, l.steps);
+        for (size_t k = 0; k < sh.size(); ++k) {
+            if (!sh[k].is_number() || std::fabs(sh[k].get<double>() - nominal[k]) > 1e-6)
+                throw Error(w + ": shift " + std::to_string(k) + " does not match algorithm " +
+                            decode::algorithm_name(l.algorithm));
+            l.shifts.push_back(sh[k].get<double>());
+        }
+        l.first_frame = get_int(lv[i], "first_frame", w, 0, 100000);
+        s.levels.push_back(l);
     }
-    if (!j.is_object())
-        throw Error(where + ": the manifest must be a JSON object");
-    PatternSet s;
-    const std::string method = get_str(j, "method", where);
-    if (method == "psp")
-        s.method = Method::Psp;
-    else if (method == "gray")
-        s.method = Method::Gray;
-    else if (method == "gray-psp")
-        s.method = Method::GrayPsp;
-    else if (method == "heterodyne")
-        s.method = Method::Heterodyne;
-    else if (method == "ftp")
-        s.method = Method::Ftp;
-    else
-        throw Error(where + ": unknown method \"" + method +
-                    "\" (known: psp, gray, gray-psp, heterodyne, ftp)");
-    {
-        const json &v = field(j, "version", where);
-        if (!v.is_number_integer() || v.get<long long>() != 1)
-            throw Error(where + ": unsupported manifest version " + v.dump() +
-                        " (this decoder reads version 1)");
-    }
-    const json &proj = field(j, "projector", where);
-    s.width = get_int(proj, "width", where + ": projector", 8, 16384);
-    s.height = get_int(proj, "height", where + ": projector", 8, 16384);
-    s.axes = get_str(j, "axes", where);
-    const auto axes = parse_axes(s.axes, where + ": field \"axes\"");
-    if (s.method == Method::Ftp && s.axes != "x")
-        throw Error(where + ": ftp codes projector columns only (axes must be \"x\")");
+}
 
-    if (j.contains("levels")) {
-        const json &lv = j["levels"];
-        if (!lv.is_array())
-            throw Error(where + ": field \"levels\" must be an array");
-        for (size_t i = 0; i < lv.size(); ++i) {
-            const std::string w = where + ": levels[" + std::to_string(i) + "]";
-            PhaseLevel l;
-            l.axis = get_axis(lv[i], w);
-            l.period = get_num(lv[i], "period", w, 2.0, 1e6);
-            l.steps = get_int(lv[i], "steps", w, 3, 64);
-            l.algorithm = decode::parse_algorithm(get_str(lv[i], "algorithm", w), w);
-            decode::check_algorithm_steps(l.algorithm, l.steps, w);
-            const json &sh = field(lv[i], "shifts", w);
-            if (!sh.is_array() || static_cast<int>(sh.size()) != l.steps)
-                throw Error(w + ": field \"shifts\" must list " + std::to_string(l.steps) +
-                            " numbers");
-            const auto nominal = decode::algorithm_shifts(l.algorithm, l.steps);
-            for (size_t k = 0; k < sh.size(); ++k) {
-                if (!sh[k].is_number() || std::fabs(sh[k].get<double>() - nominal[k]) > 1e-6)
-                    throw Error(w + ": shift " + std::to_string(k) + " does not match algorithm " +
-                                decode::algorithm_name(l.algorithm));
-                l.shifts.push_back(sh[k].get<double>());
-            }
-            l.first_frame = get_int(lv[i], "first_frame", w, 0, 100000);
-            s.levels.push_back(l);
+// "gray": the Gray code blocks.
+void parse_gray_blocks(const json &j, const std::string &where, PatternSet &s) {
+    const json &gv = j["gray"];
+    if (!gv.is_array())
+        throw Error(where + ": field \"gray\" must be an array");
+    for (size_t i = 0; i < gv.size(); ++i) {
+        const std::string w = where + ": gray[" + std::to_string(i) + "]";
+        GrayBlock g;
+        g.axis = get_axis(gv[i], w);
+        g.bits = get_int(gv[i], "bits", w, 1, 16);
+        g.unit = get_int(gv[i], "unit", w, 1, 16384);
+        g.first_frame = get_int(gv[i], "first_frame", w, 0, 100000);
+        if (gv[i].contains("inverse")) {
+            if (!gv[i]["inverse"].is_boolean())
+                throw Error(w + ": field \"inverse\" must be true or false");
+            g.inverse = gv[i]["inverse"].get<bool>();
         }
+        s.gray.push_back(g);
     }
-    if (j.contains("gray")) {
-        const json &gv = j["gray"];
-        if (!gv.is_array())
-            throw Error(where + ": field \"gray\" must be an array");
-        for (size_t i = 0; i < gv.size(); ++i) {
-            const std::string w = where + ": gray[" + std::to_string(i) + "]";
-            GrayBlock g;
-            g.axis = get_axis(gv[i], w);
-            g.bits = get_int(gv[i], "bits", w, 1, 16);
-            g.unit = get_int(gv[i], "unit", w, 1, 16384);
-            g.first_frame = get_int(gv[i], "first_frame", w, 0, 100000);
-            if (gv[i].contains("inverse")) {
-                if (!gv[i]["inverse"].is_boolean())
-                    throw Error(w + ": field \"inverse\" must be true or false");
-                g.inverse = gv[i]["inverse"].get<bool>();
-            }
-            s.gray.push_back(g);
+}
+
+// "ftp": the carrier and the optional reference frame with its marker stripe.
+void parse_ftp_fields(const json &j, const std::string &where, PatternSet &s) {
+    const json &f = field(j, "ftp", where);
+    const std::string w = where + ": ftp";
+    s.carrier_period = get_num(f, "carrier_period", w, 3.0, s.width / 4.0);
+    s.carrier_frame = get_int(f, "carrier_frame", w, 0, 100000);
+    if (f.contains("reference_frame")) {
+        s.reference_frame = get_int(f, "reference_frame", w, 0, 100000);
+        s.marker_center = get_num(f, "marker_center", w, 0, s.width - 1);
+        s.marker_width = get_num(f, "marker_width", w, 1, s.width);
+    }
+}
+
+// "compensation": none, a gamma or a response table.
+void parse_compensation(const json &j, const std::string &where, PatternSet &s) {
+    const json &c = j["compensation"];
+    const std::string w = where + ": compensation";
+    s.compensation.type = get_str(c, "type", w);
+    if (s.compensation.type == "gamma") {
+        s.compensation.gamma = get_num(c, "gamma", w, 0.05, 20);
+    } else if (s.compensation.type == "response") {
+        const json &r = field(c, "response", w);
+        if (!r.is_array())
+            throw Error(w + ": field \"response\" must be an array");
+        for (const auto &v : r) {
+            if (!v.is_number())
+                throw Error(w + ": field \"response\" must hold numbers");
+            s.compensation.response.push_back(v.get<double>());
         }
+        check_response(s.compensation.response, w);
+    } else if (s.compensation.type != "none") {
+        throw Error(w + ": unknown type \"" + s.compensation.type + "\"");
     }
-    if (j.contains("white_frame"))
-        s.white_frame = get_int(j, "white_frame", where, 0, 100000);
-    if (j.contains("black_frame"))
-        s.black_frame = get_int(j, "black_frame", where, 0, 100000);
-    if (s.method == Method::Ftp) {
-        const json &f = field(j, "ftp", where);
-        const std::string w = where + ": ftp";
-        s.carrier_period = get_num(f, "carrier_period", w, 3.0, s.width / 4.0);
-        s.carrier_frame = get_int(f, "carrier_frame", w, 0, 100000);
-        if (f.contains("reference_frame")) {
-            s.reference_frame = get_int(f, "reference_frame", w, 0, 100000);
-            s.marker_center = get_num(f, "marker_center", w, 0, s.width - 1);
-            s.marker_width = get_num(f, "marker_width", w, 1, s.width);
-        }
-    }
-    if (j.contains("compensation")) {
-        const json &c = j["compensation"];
-        const std::string w = where + ": compensation";
-        s.compensation.type = get_str(c, "type", w);
-        if (s.compensation.type == "gamma") {
-            s.compensation.gamma = get_num(c, "gamma", w, 0.05, 20);
-        } else if (s.compensation.type == "response") {
-            const json &r = field(c, "response", w);
-            if (!r.is_array())
-                throw Error(w + ": field \"response\" must be an array");
-            for (const auto &v : r) {
-                if (!v.is_number())
-                    throw Error(w + ": field \"response\" must hold numbers");
-                s.compensation.response.push_back(v.get<double>());
-            }
-            check_response(s.compensation.response, w);
-        } else if (s.compensation.type != "none") {
-            throw Error(w + ": unknown type \"" + s.compensation.type + "\"");
-        }
-    }
+}
+
+// "patterns": plain .png file names in projection order.
+void parse_pattern_files(const json &j, const std::string &where, PatternSet &s) {
     const json &pats = field(j, "patterns", where);
     if (!pats.is_array() || pats.empty())
         throw Error(where + ": field \"patterns\" must be a non-empty array of file names");
@@ -710,7 +671,11 @@ PatternSet parse_manifest(const std::string &text, const std::string &where) {
             throw Error(where + ": pattern file name \"" + name + "\" is not a plain .png name");
         s.files.push_back(name);
     }
+}
 
+// The structure each method needs, per coded axis: levels, gray blocks and their extents.
+void check_structure(const std::vector<Axis> &axes, const std::string &method,
+                     const std::string &where, const PatternSet &s) {
     // Structure per method.
     for (Axis a : axes) {
         std::vector<const PhaseLevel *> lv;
@@ -774,6 +739,50 @@ PatternSet parse_manifest(const std::string &text, const std::string &where) {
         throw Error(where + ": " + method + " needs \"white_frame\" and \"black_frame\"");
     if (s.method == Method::GrayPsp && (s.white_frame < 0) != (s.black_frame < 0))
         throw Error(where + ": \"white_frame\" and \"black_frame\" go together");
+}
+
+} // namespace
+
+PatternSet parse_manifest(const std::string &text, const std::string &where) {
+    json j;
+    try {
+        j = json::parse(text);
+    } catch (const std::exception &e) {
+        throw Error(where + ": not valid JSON (" + std::string(e.what()) + ")");
+    }
+    if (!j.is_object())
+        throw Error(where + ": the manifest must be a JSON object");
+    PatternSet s;
+    const std::string method = get_str(j, "method", where);
+    s.method = parse_method(method, where);
+    {
+        const json &v = field(j, "version", where);
+        if (!v.is_number_integer() || v.get<long long>() != 1)
+            throw Error(where + ": unsupported manifest version " + v.dump() +
+                        " (this decoder reads version 1)");
+    }
+    const json &proj = field(j, "projector", where);
+    s.width = get_int(proj, "width", where + ": projector", 8, 16384);
+    s.height = get_int(proj, "height", where + ": projector", 8, 16384);
+    s.axes = get_str(j, "axes", where);
+    const auto axes = parse_axes(s.axes, where + ": field \"axes\"");
+    if (s.method == Method::Ftp && s.axes != "x")
+        throw Error(where + ": ftp codes projector columns only (axes must be \"x\")");
+
+    if (j.contains("levels"))
+        parse_levels(j, where, s);
+    if (j.contains("gray"))
+        parse_gray_blocks(j, where, s);
+    if (j.contains("white_frame"))
+        s.white_frame = get_int(j, "white_frame", where, 0, 100000);
+    if (j.contains("black_frame"))
+        s.black_frame = get_int(j, "black_frame", where, 0, 100000);
+    if (s.method == Method::Ftp)
+        parse_ftp_fields(j, where, s);
+    if (j.contains("compensation"))
+        parse_compensation(j, where, s);
+    parse_pattern_files(j, where, s);
+    check_structure(axes, method, where, s);
     const int nframes = expected_frames(s, where);
     if (j.contains("frames"))
         parse_frames(j["frames"], s, nframes, where);

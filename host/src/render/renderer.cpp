@@ -214,16 +214,17 @@ Renderer::Renderer(Scene scene, const geometry::Calibration &calib, const Render
     precompute();
 }
 
-void Renderer::precompute() {
-    const geometry::Intrinsics &C = calib_.camera, &P = calib_.projector;
-    const int W = C.width, H = C.height, n = opt_.supersample;
-    const double K = full_scale() * opt_.gain * opt_.exposure;
-    const double inv_n2 = 1.0 / (n * n);
-    const cv::Vec3d Cp = -(calib_.R.t() * calib_.T); // projector centre, camera frame
-    const double fp = 0.5 * (P.K(0, 0) + P.K(1, 1));
+namespace {
+
+// Casts the rays of the camera: what one ray through camera pixel coordinates sees.
+class Shader {
+  public:
+    Shader(const Scene &scene, const geometry::Calibration &calib, const RenderOptions &opt)
+        : scene_(scene), calib_(calib), opt_(opt), projector_centre_(-(calib.R.t() * calib.T)) {}
 
     // `guess`: undistorted coordinates near those of px (the pixel centre's), to start Newton.
-    auto shade = [&](cv::Point2d px, cv::Point2d guess) {
+    Sample shade(cv::Point2d px, cv::Point2d guess) const {
+        const geometry::Intrinsics &C = calib_.camera, &P = calib_.projector;
         Sample s;
         cv::Point2d u = geometry::undistort_point(C, px, guess);
         if (!std::isfinite(u.x) || !std::isfinite(u.y))
@@ -246,7 +247,7 @@ void Renderer::precompute() {
         s.p = geometry::project_point(P, {Xp[0], Xp[1], Xp[2]});
         if (!inside_projector(P, s.p))
             return s;
-        cv::Vec3d L = Cp - s.X;
+        cv::Vec3d L = projector_centre_ - s.X;
         const double dist = cv::norm(L);
         L *= 1.0 / dist;
         const double cosp = s.n.dot(L);
@@ -260,7 +261,201 @@ void Renderer::precompute() {
             falloff = (opt_.reference_distance_mm * opt_.reference_distance_mm) / (dist * dist);
         s.irradiance = cosp * falloff;
         return s;
-    };
+    }
+
+  private:
+    const Scene &scene_;
+    const geometry::Calibration &calib_;
+    const RenderOptions &opt_;
+    const cv::Vec3d projector_centre_; // camera frame
+};
+
+// Slices of the subsurface tail (in mean free paths): mean depth and energy share.
+struct TailSlices {
+    std::vector<double> depth, weight;
+};
+TailSlices tail_slices(int ns, double D) {
+    TailSlices t;
+    t.depth.resize(static_cast<size_t>(ns));
+    t.weight.resize(static_cast<size_t>(ns));
+    const double total = 1 - std::exp(-D);
+    for (int k = 0; k < ns; ++k) {
+        const double a = D * k / ns, b = D * (k + 1) / ns;
+        const double ea = std::exp(-a), eb = std::exp(-b);
+        t.weight[static_cast<size_t>(k)] = (ea - eb) / total;
+        t.depth[static_cast<size_t>(k)] = (a * ea - b * eb) / (ea - eb) + 1.0;
+    }
+    return t;
+}
+
+// What the subsamples of one camera pixel add up to.
+struct PixelLight {
+    bool uniform = true;      // every subsample hits the centre's object and is lit
+    double ambient = 0;       // DN
+    double tail = 0;          // DN scattered below translucent surfaces
+    Sample first_translucent; // where the tail enters when the centre is not translucent
+    bool have_translucent = false;
+};
+
+// The direct taps of the n x n subsamples of pixel (x, y) (weights K x albedo x irradiance / n^2;
+// the translucent share goes to the tail).
+PixelLight subsample_taps(const Shader &shader, const Scene &scene, const geometry::Intrinsics &C,
+                          const RenderOptions &opt, int x, int y, const Sample &c,
+                          cv::Point2d centre_u, double K, std::vector<cv::Point2d> &offsets,
+                          std::vector<RawTap> &taps) {
+    const int n = opt.supersample;
+    const double inv_n2 = 1.0 / (n * n);
+    const int W = C.width;
+    PixelLight l;
+    l.uniform = c.hit && c.lit;
+    subsample_offsets(n, std::uint64_t(y) * std::uint64_t(W) + std::uint64_t(x), offsets);
+    for (int j = 0; j < n; ++j) {
+        for (int i = 0; i < n; ++i) {
+            const cv::Point2d o = offsets[static_cast<size_t>(j * n + i)];
+            const cv::Point2d sp(x - 0.5 + o.x, y - 0.5 + o.y);
+            // First-order start: the centre's coordinates moved by the offset.
+            const cv::Point2d g(centre_u.x + (sp.x - x) / C.K(0, 0),
+                                centre_u.y + (sp.y - y) / C.K(1, 1));
+            const Sample s = shader.shade(sp, g);
+            if (!s.hit) {
+                l.uniform = false;
+                continue;
+            }
+            if (s.object != c.object || !s.lit)
+                l.uniform = false;
+            l.ambient += K * s.albedo * opt.ambient * inv_n2;
+            if (!s.lit)
+                continue;
+            const Material &m = scene.objects[static_cast<size_t>(s.object)].material;
+            double w = K * s.albedo * s.irradiance * inv_n2;
+            if (m.kind == MaterialKind::Translucent) {
+                l.tail += w * (1 - m.direct_fraction);
+                w *= m.direct_fraction;
+                if (!l.have_translucent) {
+                    l.first_translucent = s;
+                    l.have_translucent = true;
+                }
+            }
+            if (w > 0)
+                taps.push_back({float(s.p.x), float(s.p.y), float(w), 0.f});
+        }
+    }
+    return l;
+}
+
+// The subsurface tail, integrated along the camera ray below the surface at the pixel centre (or
+// the first translucent subsample at an edge): one blurred tap per slice.
+void tail_taps(const Scene &scene, const geometry::Calibration &calib, const RenderOptions &opt,
+               const TailSlices &slices, const Sample &c, const PixelLight &l,
+               std::vector<RawTap> &taps) {
+    const geometry::Intrinsics &P = calib.projector;
+    const double fp = 0.5 * (P.K(0, 0) + P.K(1, 1));
+    const Sample *g =
+        (c.hit && c.lit &&
+         scene.objects[static_cast<size_t>(c.object)].material.kind == MaterialKind::Translucent)
+            ? &c
+            : (l.have_translucent ? &l.first_translucent : nullptr);
+    if (!g)
+        return;
+    const Material &m = scene.objects[static_cast<size_t>(g->object)].material;
+    for (size_t k = 0; k < slices.depth.size(); ++k) {
+        const double d = slices.depth[k] * m.mean_free_path_mm;
+        const cv::Vec3d Xk = g->X + d * g->dir;
+        const cv::Vec3d Xp = calib.R * Xk + calib.T;
+        if (!(Xp[2] > 0))
+            continue;
+        const cv::Point2d pk = geometry::project_point(P, {Xp[0], Xp[1], Xp[2]});
+        if (!inside_projector(P, pk))
+            continue;
+        const double sigma = opt.subsurface_spread * d * fp / Xp[2];
+        taps.push_back({float(pk.x), float(pk.y), float(l.tail * slices.weight[k]), float(sigma)});
+    }
+}
+
+// Ground truth of one pixel centre.
+void put_truth(const Scene &scene, const Sample &c, GroundTruth &truth, int x, int y) {
+    float &depth = truth.depth.at<float>(y, x);
+    auto &pt = truth.points.at<cv::Vec3f>(y, x);
+    auto &nrm = truth.normal.at<cv::Vec3f>(y, x);
+    int &id = truth.object_id.at<int>(y, x);
+    if (c.hit) {
+        depth = float(c.X[2]);
+        pt = cv::Vec3f(float(c.X[0]), float(c.X[1]), float(c.X[2]));
+        nrm = cv::Vec3f(float(c.n[0]), float(c.n[1]), float(c.n[2]));
+        id = scene.objects[static_cast<size_t>(c.object)].id;
+    } else {
+        depth = kNaNf;
+        pt = nrm = cv::Vec3f(kNaNf, kNaNf, kNaNf);
+        id = -1;
+    }
+    truth.projector.at<cv::Vec2f>(y, x) =
+        c.in_front ? cv::Vec2f(float(c.p.x), float(c.p.y)) : cv::Vec2f(kNaNf, kNaNf);
+    truth.lit.at<uchar>(y, x) = c.lit ? 255 : 0;
+}
+
+// Blur levels: 0 = projector defocus only; then a geometric ladder of tail sigmas up to the
+// largest tail sigma of `row_taps` (at most 200 px).
+std::vector<double> tail_ladder(const std::vector<std::vector<RawTap>> &row_taps) {
+    double max_sigma = 0;
+    for (const auto &row : row_taps)
+        for (const RawTap &t : row)
+            max_sigma = std::max(max_sigma, double(t.sigma));
+    max_sigma = std::min(max_sigma, 200.0);
+    std::vector<double> ladder{0.0};
+    for (double s = 0.5; ladder.back() < max_sigma; s *= 1.5)
+        ladder.push_back(s);
+    return ladder;
+}
+
+// Flattens the rows of taps into `taps` / `offsets` (pixel i owns taps[offsets[i] ..
+// offsets[i + 1])), splitting each tail tap between the two nearest ladder levels.
+void flatten_taps(std::vector<std::vector<RawTap>> &row_taps,
+                  const std::vector<std::vector<std::uint32_t>> &row_counts,
+                  const std::vector<double> &ladder, int W, int H, std::vector<Renderer::Tap> &taps,
+                  std::vector<std::uint32_t> &offsets) {
+    size_t total = 0;
+    for (const auto &row : row_taps)
+        total += row.size();
+    taps.clear();
+    taps.reserve(total + total / 8);
+    offsets.assign(static_cast<size_t>(W) * H + 1, 0);
+    size_t pix = 0;
+    for (int y = 0; y < H; ++y) {
+        const auto &row = row_taps[static_cast<size_t>(y)];
+        size_t at = 0;
+        for (int x = 0; x < W; ++x, ++pix) {
+            const std::uint32_t cnt = row_counts[static_cast<size_t>(y)][static_cast<size_t>(x)];
+            for (std::uint32_t k = 0; k < cnt; ++k, ++at) {
+                const RawTap &t = row[at];
+                if (t.sigma <= 0) {
+                    taps.push_back({t.px, t.py, t.weight, 0});
+                    continue;
+                }
+                const double s = std::min(double(t.sigma), ladder.back());
+                size_t hi = 1;
+                while (hi + 1 < ladder.size() && ladder[hi] < s)
+                    ++hi;
+                const double f =
+                    std::clamp((s - ladder[hi - 1]) / (ladder[hi] - ladder[hi - 1]), 0.0, 1.0);
+                if (f < 1)
+                    taps.push_back({t.px, t.py, float(t.weight * (1 - f)), int(hi - 1)});
+                if (f > 0)
+                    taps.push_back({t.px, t.py, float(t.weight * f), int(hi)});
+            }
+            offsets[pix + 1] = static_cast<std::uint32_t>(taps.size());
+        }
+        row_taps[static_cast<size_t>(y)].clear();
+        row_taps[static_cast<size_t>(y)].shrink_to_fit();
+    }
+}
+
+} // namespace
+
+void Renderer::precompute() {
+    const geometry::Intrinsics &C = calib_.camera;
+    const int W = C.width, H = C.height;
+    const double K = full_scale() * opt_.gain * opt_.exposure;
+    const Shader shader(scene_, calib_, opt_);
 
     // Ground truth at pixel centres.
     truth_.depth.create(H, W, CV_32F);
@@ -271,177 +466,37 @@ void Renderer::precompute() {
     truth_.lit.create(H, W, CV_8U);
     truth_.uniform.create(H, W, CV_8U);
     ambient_.create(H, W, CV_32F);
-
-    // Slices of the subsurface tail (in mean free paths): mean depth and energy share.
-    const int ns = opt_.subsurface_slices;
-    const double D = opt_.subsurface_max_depth;
-    std::vector<double> slice_depth(static_cast<size_t>(ns)), slice_weight(static_cast<size_t>(ns));
-    {
-        const double total = 1 - std::exp(-D);
-        for (int k = 0; k < ns; ++k) {
-            const double a = D * k / ns, b = D * (k + 1) / ns;
-            const double ea = std::exp(-a), eb = std::exp(-b);
-            slice_weight[static_cast<size_t>(k)] = (ea - eb) / total;
-            slice_depth[static_cast<size_t>(k)] = (a * ea - b * eb) / (ea - eb) + 1.0;
-        }
-    }
+    const TailSlices slices = tail_slices(opt_.subsurface_slices, opt_.subsurface_max_depth);
 
     std::vector<std::vector<RawTap>> row_taps(static_cast<size_t>(H));
     std::vector<std::vector<std::uint32_t>> row_counts(static_cast<size_t>(H));
-
     cv::parallel_for_(cv::Range(0, H), [&](const cv::Range &range) {
+        std::vector<cv::Point2d> offsets;
         for (int y = range.start; y < range.end; ++y) {
             auto &taps = row_taps[static_cast<size_t>(y)];
             auto &counts = row_counts[static_cast<size_t>(y)];
             counts.assign(static_cast<size_t>(W), 0);
-            float *depth = truth_.depth.ptr<float>(y);
-            auto *pts = truth_.points.ptr<cv::Vec3f>(y);
-            auto *nrm = truth_.normal.ptr<cv::Vec3f>(y);
-            int *ids = truth_.object_id.ptr<int>(y);
-            auto *proj = truth_.projector.ptr<cv::Vec2f>(y);
-            uchar *lit = truth_.lit.ptr<uchar>(y);
-            uchar *uni = truth_.uniform.ptr<uchar>(y);
-            float *amb = ambient_.ptr<float>(y);
-            std::vector<cv::Point2d> offsets;
             for (int x = 0; x < W; ++x) {
                 const size_t before = taps.size();
                 const cv::Point2d centre_u = geometry::undistort_point(C, {double(x), double(y)});
-                const Sample c = shade({double(x), double(y)}, centre_u);
-                if (c.hit) {
-                    depth[x] = float(c.X[2]);
-                    pts[x] = cv::Vec3f(float(c.X[0]), float(c.X[1]), float(c.X[2]));
-                    nrm[x] = cv::Vec3f(float(c.n[0]), float(c.n[1]), float(c.n[2]));
-                    ids[x] = scene_.objects[static_cast<size_t>(c.object)].id;
-                } else {
-                    depth[x] = kNaNf;
-                    pts[x] = nrm[x] = cv::Vec3f(kNaNf, kNaNf, kNaNf);
-                    ids[x] = -1;
-                }
-                proj[x] =
-                    c.in_front ? cv::Vec2f(float(c.p.x), float(c.p.y)) : cv::Vec2f(kNaNf, kNaNf);
-                lit[x] = c.lit ? 255 : 0;
-
-                bool uniform = c.hit && c.lit;
-                double ambient = 0, tail = 0;
-                const Sample *tail_at = nullptr;
-                Sample first_translucent;
-                subsample_offsets(n, std::uint64_t(y) * std::uint64_t(W) + std::uint64_t(x),
-                                  offsets);
-                for (int j = 0; j < n; ++j) {
-                    for (int i = 0; i < n; ++i) {
-                        const cv::Point2d o = offsets[static_cast<size_t>(j * n + i)];
-                        const cv::Point2d sp(x - 0.5 + o.x, y - 0.5 + o.y);
-                        // First-order start: the centre's coordinates moved by the offset.
-                        const cv::Point2d g(centre_u.x + (sp.x - x) / C.K(0, 0),
-                                            centre_u.y + (sp.y - y) / C.K(1, 1));
-                        const Sample s = shade(sp, g);
-                        if (!s.hit) {
-                            uniform = false;
-                            continue;
-                        }
-                        if (s.object != c.object || !s.lit)
-                            uniform = false;
-                        ambient += K * s.albedo * opt_.ambient * inv_n2;
-                        if (!s.lit)
-                            continue;
-                        const Material &m = scene_.objects[static_cast<size_t>(s.object)].material;
-                        double w = K * s.albedo * s.irradiance * inv_n2;
-                        if (m.kind == MaterialKind::Translucent) {
-                            tail += w * (1 - m.direct_fraction);
-                            w *= m.direct_fraction;
-                            if (!tail_at) {
-                                first_translucent = s;
-                                tail_at = &first_translucent;
-                            }
-                        }
-                        if (w > 0)
-                            taps.push_back({float(s.p.x), float(s.p.y), float(w), 0.f});
-                    }
-                }
-                // The subsurface tail, integrated along the camera ray below the surface at the
-                // pixel centre (or the first translucent subsample at an edge).
-                if (tail > 0) {
-                    const Sample *g =
-                        (c.hit && c.lit &&
-                         scene_.objects[static_cast<size_t>(c.object)].material.kind ==
-                             MaterialKind::Translucent)
-                            ? &c
-                            : tail_at;
-                    if (g) {
-                        const Material &m = scene_.objects[static_cast<size_t>(g->object)].material;
-                        for (int k = 0; k < ns; ++k) {
-                            const double d =
-                                slice_depth[static_cast<size_t>(k)] * m.mean_free_path_mm;
-                            const cv::Vec3d Xk = g->X + d * g->dir;
-                            const cv::Vec3d Xp = calib_.R * Xk + calib_.T;
-                            if (!(Xp[2] > 0))
-                                continue;
-                            const cv::Point2d pk =
-                                geometry::project_point(P, {Xp[0], Xp[1], Xp[2]});
-                            if (!inside_projector(P, pk))
-                                continue;
-                            const double sigma = opt_.subsurface_spread * d * fp / Xp[2];
-                            taps.push_back({float(pk.x), float(pk.y),
-                                            float(tail * slice_weight[static_cast<size_t>(k)]),
-                                            float(sigma)});
-                        }
-                    }
-                }
-                uni[x] = uniform ? 255 : 0;
-                amb[x] = float(ambient);
+                const Sample c = shader.shade({double(x), double(y)}, centre_u);
+                put_truth(scene_, c, truth_, x, y);
+                const PixelLight l =
+                    subsample_taps(shader, scene_, C, opt_, x, y, c, centre_u, K, offsets, taps);
+                if (l.tail > 0)
+                    tail_taps(scene_, calib_, opt_, slices, c, l, taps);
+                truth_.uniform.at<uchar>(y, x) = l.uniform ? 255 : 0;
+                ambient_.at<float>(y, x) = float(l.ambient);
                 counts[static_cast<size_t>(x)] = static_cast<std::uint32_t>(taps.size() - before);
             }
         }
     });
 
-    // Blur levels: 0 = projector defocus only; then a geometric ladder of tail sigmas.
-    double max_sigma = 0;
-    for (const auto &row : row_taps)
-        for (const RawTap &t : row)
-            max_sigma = std::max(max_sigma, double(t.sigma));
-    max_sigma = std::min(max_sigma, 200.0);
-    std::vector<double> ladder{0.0};
-    for (double s = 0.5; ladder.back() < max_sigma; s *= 1.5)
-        ladder.push_back(s);
+    const std::vector<double> ladder = tail_ladder(row_taps);
     blur_sigmas_.clear();
     for (double s : ladder)
         blur_sigmas_.push_back(std::sqrt(opt_.projector_defocus * opt_.projector_defocus + s * s));
-
-    // Flatten, splitting tail taps between the two nearest ladder levels.
-    size_t total = 0;
-    for (const auto &row : row_taps)
-        total += row.size();
-    taps_.clear();
-    taps_.reserve(total + total / 8);
-    offsets_.assign(static_cast<size_t>(W) * H + 1, 0);
-    size_t pix = 0;
-    for (int y = 0; y < H; ++y) {
-        const auto &row = row_taps[static_cast<size_t>(y)];
-        size_t at = 0;
-        for (int x = 0; x < W; ++x, ++pix) {
-            const std::uint32_t cnt = row_counts[static_cast<size_t>(y)][static_cast<size_t>(x)];
-            for (std::uint32_t k = 0; k < cnt; ++k, ++at) {
-                const RawTap &t = row[at];
-                if (t.sigma <= 0) {
-                    taps_.push_back({t.px, t.py, t.weight, 0});
-                    continue;
-                }
-                const double s = std::min(double(t.sigma), ladder.back());
-                size_t hi = 1;
-                while (hi + 1 < ladder.size() && ladder[hi] < s)
-                    ++hi;
-                const double f =
-                    std::clamp((s - ladder[hi - 1]) / (ladder[hi] - ladder[hi - 1]), 0.0, 1.0);
-                if (f < 1)
-                    taps_.push_back({t.px, t.py, float(t.weight * (1 - f)), int(hi - 1)});
-                if (f > 0)
-                    taps_.push_back({t.px, t.py, float(t.weight * f), int(hi)});
-            }
-            offsets_[pix + 1] = static_cast<std::uint32_t>(taps_.size());
-        }
-        row_taps[static_cast<size_t>(y)].clear();
-        row_taps[static_cast<size_t>(y)].shrink_to_fit();
-    }
+    flatten_taps(row_taps, row_counts, ladder, W, H, taps_, offsets_);
     level_used_.assign(blur_sigmas_.size(), false);
     for (const Tap &t : taps_)
         level_used_[static_cast<size_t>(t.level)] = true;

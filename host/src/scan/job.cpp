@@ -3,10 +3,12 @@
 
 #include "core/json_text.hpp"
 #include "core/timer.hpp"
+#include "decode/device.hpp"
 #include "decode/pipeline.hpp"
+#include "decode/report.hpp"
 #include "io/frames.hpp"
 #include "io/outputs.hpp"
-#include "patterns/pattern_set.hpp"
+#include "patterns/methods.hpp"
 #include "scan/matcher.hpp"
 
 #include <chrono>
@@ -24,44 +26,10 @@ namespace {
 struct Cancelled {};
 
 patterns::PatternSet make_set(const ScanRequest &r, int w, int h) {
-    patterns::Compensation none;
-    if (r.method == "psp") {
-        patterns::PspOptions o;
-        o.axes = r.axes;
-        return patterns::make_psp(w, h, o, none);
-    }
-    if (r.method == "gray") {
-        patterns::GrayOptions o;
-        o.axes = r.axes;
-        return patterns::make_gray(w, h, o);
-    }
-    if (r.method == "gray-psp") {
-        patterns::GrayPspOptions o;
-        o.axes = r.axes;
-        return patterns::make_gray_psp(w, h, o, none);
-    }
-    if (r.method == "heterodyne") {
-        patterns::HeterodyneOptions o;
-        o.axes = r.axes;
-        return patterns::make_heterodyne(w, h, o, none);
-    }
-    if (r.method == "ftp")
-        return patterns::make_ftp(w, h, patterns::FtpOptions{}, none);
-    check_method(r.method, "scan");
-    throw Error("scan: method '" + r.method + "' has no pattern set");
-}
-
-decode::Device parse_device(const std::string &d) {
-    if (d == "auto")
-        return decode::Device::Auto;
-    if (d == "opencl")
-        return decode::Device::OpenCL;
-    if (d == "cpu")
-        return decode::Device::CpuRef;
-    ScanRequest r;
-    r.device = d;
-    check_scan_request(r, "scan");
-    throw Error("scan: device '" + d + "' has no decoder");
+    patterns::SetOptions o;
+    o.axes = r.axes;
+    return patterns::make_set(patterns::parse_method(r.method, "scan"), w, h, o,
+                              patterns::Compensation{});
 }
 
 void check_cancel(const std::atomic<bool> *c) {
@@ -143,21 +111,20 @@ ScanRequest request_from_json(const json &j) {
 }
 
 void check_method(const std::string &method, const std::string &where) {
-    for (const char *m : {"psp", "gray", "gray-psp", "heterodyne", "ftp"})
-        if (method == m)
-            return;
-    throw Error(where + ": method '" + method +
-                "' is not one of psp, gray, gray-psp, heterodyne, ftp");
+    const patterns::MethodInfo *m = patterns::find_method(method);
+    if (!m || !m->scannable)
+        throw Error(where + ": method '" + method + "' is not one of " +
+                    patterns::method_names(patterns::is_scannable));
 }
 
 void check_scan_request(const ScanRequest &r, const std::string &where) {
     check_method(r.method, where);
     if (r.axes != "x" && r.axes != "y" && r.axes != "xy")
         throw Error(where + ": axes '" + r.axes + "' is not one of x, y, xy");
-    if (r.method == "ftp" && r.axes != "x")
-        throw Error(where + ": axes '" + r.axes + "': ftp codes projector columns only (x)");
-    if (r.device != "auto" && r.device != "opencl" && r.device != "cpu")
-        throw Error(where + ": device '" + r.device + "' is not one of auto, opencl, cpu");
+    if (!patterns::find_method(r.method)->two_axes && r.axes != "x")
+        throw Error(where + ": axes '" + r.axes + "': " + r.method +
+                    " codes projector columns only (x)");
+    decode::parse_device(r.device, where);
     if (r.out_dir.find('\0') != std::string::npos)
         throw Error(where + ": 'out' holds a NUL byte");
 }
@@ -179,14 +146,201 @@ json request_to_json(const ScanRequest &r) {
 
 namespace {
 
+using Say =
+    std::function<void(const std::string &stage, int done, int total, const std::string &detail)>;
+
+// What one run of the controller produced.
+struct RunData {
+    std::vector<proto_event_t> records;
+    std::vector<camera::Frame> frames;
+    bool lost = false; // the link went away (reconnect before the next round)
+    ClockMap clock;    // device ticks -> the camera's clock
+};
+
+// HELLO, CONFIG (pattern count, dead time, exposure range) and the step period: after a
+// (re)connect. Returns the controller's info and sets `period` (us).
+proto_info_t setup_controller(link::Client &client, const ScanRequest &req, int n, int round,
+                              json &incidents, std::uint32_t &period) {
+    const proto_info_t info = client.hello();
+    if (info.reset_cause && round > 0)
+        incidents.push_back(
+            {{"round", round},
+             {"what", std::string("controller reset cause: ") +
+                          proto_status_str(static_cast<proto_status_t>(info.reset_cause))}});
+    proto_config_t cfg = client.config_get();
+    cfg.pattern_count = static_cast<std::uint16_t>(std::max<int>(cfg.pattern_count, n));
+    cfg.dead_time_us =
+        std::max<std::uint32_t>(cfg.dead_time_us, static_cast<std::uint32_t>(req.dead_time_us));
+    if (static_cast<std::uint32_t>(req.exposure_us) < cfg.min_exposure_us ||
+        static_cast<std::uint32_t>(req.exposure_us) > cfg.max_exposure_us)
+        throw Error("scan: exposure " + std::to_string(req.exposure_us) +
+                    " us outside the controller's " + std::to_string(cfg.min_exposure_us) + ".." +
+                    std::to_string(cfg.max_exposure_us) + " us");
+    client.config_set(cfg);
+    std::uint32_t min_period = cfg.settle_us + static_cast<std::uint32_t>(req.exposure_us) +
+                               cfg.dead_time_us + cfg.trig_pulse_us;
+    period = req.period_us > 0 ? static_cast<std::uint32_t>(req.period_us)
+                               : min_period + min_period / 10;
+    if (period < min_period)
+        throw Error("scan: period " + std::to_string(period) +
+                    " us is shorter than settle + exposure + dead time (" +
+                    std::to_string(min_period) + " us)");
+    return info;
+}
+
+// One controller event of a run: records counted as confirmed captures, the end of the run,
+// losses and faults as incidents. `done` is set when the run is over; `frames_deadline` shrinks
+// to the frame timeout once it is.
+void take_event(const link::DeviceEvent &ev, const ScanRequest &req, const ScanEnv &env,
+                const proto_info_t &info, int round, RunData &run, json &incidents, bool &done,
+                int &confirmed, std::chrono::steady_clock::time_point &frames_deadline) {
+    using K = link::DeviceEvent::Kind;
+    if (ev.kind == K::Records) {
+        for (auto &r : ev.records) {
+            run.records.push_back(r);
+            if (env.on_record)
+                env.on_record(r, info.timer_hz);
+            if ((r.flags & PROTO_EVT_STROBE_OK) ||
+                (!req.require_strobe && (r.flags & PROTO_EVT_STROBE_MISSING)))
+                confirmed++;
+        }
+    } else if (ev.kind == K::SeqDone) {
+        done = true;
+        if (ev.done.reason != PROTO_OK)
+            incidents.push_back(
+                {{"round", round},
+                 {"what", std::string("run ended early: ") +
+                              proto_status_str(static_cast<proto_status_t>(ev.done.reason))}});
+        frames_deadline =
+            std::min(frames_deadline, std::chrono::steady_clock::now() +
+                                          std::chrono::milliseconds(req.frame_timeout_ms));
+    } else if (ev.kind == K::Gap || ev.kind == K::Loss) {
+        incidents.push_back(
+            {{"round", round},
+             {"what", std::to_string(ev.lost) + " event record(s) lost from index " +
+                          std::to_string(ev.first_index)}});
+    } else if (ev.kind == K::Disconnected || ev.kind == K::Restarted) {
+        incidents.push_back({{"round", round}, {"what", ev.text}});
+        run.lost = true;
+        done = true;
+    } else if (ev.kind == K::DeviceFault) {
+        incidents.push_back({{"round", round}, {"what", "controller: " + ev.text}});
+    } else if (ev.kind == K::Log && ev.level >= PROTO_LOG_WARN) {
+        incidents.push_back({{"round", round}, {"what", "controller log: " + ev.text}});
+    }
+}
+
+// Uploads the pending steps (SET_INDEX + CAMERA), starts the run and collects records and
+// frames until the run is over and the frames are in (or the frame timeout). `on_frame` sees
+// the number of frames so far.
+void run_steps(link::Client &client, ScanEnv &env, const ScanRequest &req,
+               const std::vector<int> &pending, const proto_info_t &info, std::uint32_t period,
+               int round, const std::atomic<bool> *cancel,
+               const std::function<void(size_t)> &on_frame, RunData &run, json &incidents) {
+    std::vector<proto_step_t> steps;
+    for (int s : pending)
+        steps.push_back({static_cast<std::uint16_t>(s), PROTO_STEP_SET_INDEX | PROTO_STEP_CAMERA,
+                         static_cast<std::uint32_t>(req.exposure_us), period});
+    client.upload(steps, PROTO_MODE_MASTER, 1);
+    client.clear_events();
+    env.camera->stop();
+    env.camera->start();
+    // The sim camera stamps frames on the controller's clock; real cameras on the host's
+    // CLOCK_MONOTONIC, mapped from device ticks by PING round trips.
+    run.clock.timer_hz = info.timer_hz;
+    if (env.camera->name().rfind("sim", 0) != 0)
+        run.clock = host_clock(client, info.timer_hz);
+    client.start();
+    bool done = false;
+    int confirmed = 0;
+    auto frames_deadline = std::chrono::steady_clock::now() +
+                           std::chrono::milliseconds(req.frame_timeout_ms) +
+                           std::chrono::microseconds(static_cast<long long>(period) *
+                                                     static_cast<long long>(steps.size()) * 2);
+    bool stop_waiting = false;
+    while (!stop_waiting) {
+        check_cancel(cancel);
+        link::DeviceEvent ev;
+        while (client.next_event(ev, done ? 0 : 5)) {
+            take_event(ev, req, env, info, round, run, incidents, done, confirmed, frames_deadline);
+            if (run.lost)
+                break;
+        }
+        camera::Frame f;
+        while (env.camera->grab(f, done ? 10 : 0)) {
+            run.frames.push_back(f);
+            on_frame(run.frames.size());
+        }
+        auto now = std::chrono::steady_clock::now();
+        if (run.lost || (done && static_cast<int>(run.frames.size()) >= confirmed) ||
+            now > frames_deadline)
+            stop_waiting = true;
+    }
+}
+
+// Pairs what a run produced with its steps (run-local step k is the pattern step pending[k]):
+// matched frames go to `got`, the others stay pending with their reason. Returns the attempt's
+// "failures" and fills its counts.
+std::vector<int> attribute_frames(const RunData &run, const std::vector<int> &pending,
+                                  const ScanRequest &req, const proto_info_t &info,
+                                  std::uint32_t period, cv::Size cam_size,
+                                  std::map<int, camera::Frame> &got,
+                                  std::map<int, std::string> &last_reason, json &att) {
+    std::vector<int> local(pending.size());
+    for (size_t k = 0; k < pending.size(); k++)
+        local[k] = static_cast<int>(k);
+    std::int64_t tol = static_cast<std::int64_t>(period) * 1000 / 3;
+    ClockMap clock = run.clock;
+    if (!run.frames.empty() && run.frames[0].clock == camera::Clock::DeviceTicks)
+        clock = ClockMap{info.timer_hz, 0};
+    MatchResult m = match_frames(local, run.records, run.frames, clock, tol, req.require_strobe);
+    std::vector<int> still;
+    json fails = json::array();
+    for (const auto &o : m.steps) {
+        int step = pending[static_cast<size_t>(o.step)];
+        if (o.frame >= 0) {
+            const camera::Frame &f = run.frames[static_cast<size_t>(o.frame)];
+            if (f.image.size() != cam_size)
+                throw Error("scan: camera frame of " + std::to_string(f.image.cols) + "x" +
+                            std::to_string(f.image.rows) + " does not match the calibration");
+            got[step] = f;
+        } else {
+            still.push_back(step);
+            last_reason[step] = o.reason;
+            fails.push_back({{"step", step}, {"reason", o.reason}});
+        }
+    }
+    att["matched"] = m.matched();
+    att["unmatched_frames"] = m.unmatched_frames;
+    att["records"] = run.records.size();
+    att["frames"] = run.frames.size();
+    att["failures"] = fails;
+    return still;
+}
+
+// The frames of every step, in step order, one bit depth.
+io::FrameStack stack_in_order(std::map<int, camera::Frame> &got, int n) {
+    io::FrameStack stack;
+    stack.bits = got.begin()->second.bits;
+    for (int i = 0; i < n; i++) {
+        const camera::Frame &f = got[i];
+        if (f.bits != stack.bits)
+            throw Error("scan: frames of different bit depths (" + std::to_string(stack.bits) +
+                        " and " + std::to_string(f.bits) + ")");
+        stack.frames.push_back(f.image);
+    }
+    return stack;
+}
+
 // Captures one trustworthy frame per image (step i shows image i); throws Cancelled or
 // fringe::Error. `client` is the link in use (for the caller's cleanup); `rep` gets "capture"
-// (and "failed_steps" when steps are left without a frame).
+// (and "failed_steps" when steps are left without a frame). Each round runs the steps still
+// pending; a lost link reconnects before the next.
 io::FrameStack capture_frames(const std::vector<cv::Mat> &images, const ScanRequest &req,
                               ScanEnv &env,
                               const std::function<void(const ScanProgress &)> &progress,
                               const std::atomic<bool> *cancel, link::Client *&client, json &rep) {
-    auto say = [&](const std::string &stage, int done, int total, const std::string &detail) {
+    const Say say = [&](const std::string &stage, int done, int total, const std::string &detail) {
         if (progress)
             progress({stage, done, total, detail});
     };
@@ -218,131 +372,28 @@ io::FrameStack capture_frames(const std::vector<cv::Mat> &images, const ScanRequ
         std::uint32_t period = 0;
         for (int round = 0; round <= req.max_retries && !pending.empty(); round++) {
             check_cancel(cancel);
-            say(round ? "retry" : "capture", static_cast<int>(got.size()), n,
+            const char *stage = round ? "retry" : "capture";
+            say(stage, static_cast<int>(got.size()), n,
                 round ? std::to_string(pending.size()) + " step(s) again" : "");
             json att;
             att["round"] = round;
             att["steps"] = pending;
-            std::vector<proto_event_t> records;
-            std::vector<camera::Frame> frames;
-            bool lost = false;
-            ClockMap clock; // device ticks -> the camera's clock
+            RunData run;
             try {
                 if (need_setup) {
-                    info = client->hello();
-                    if (info.reset_cause && round > 0)
-                        incidents.push_back(
-                            {{"round", round},
-                             {"what", std::string("controller reset cause: ") +
-                                          proto_status_str(
-                                              static_cast<proto_status_t>(info.reset_cause))}});
-                    proto_config_t cfg = client->config_get();
-                    cfg.pattern_count =
-                        static_cast<std::uint16_t>(std::max<int>(cfg.pattern_count, n));
-                    cfg.dead_time_us = std::max<std::uint32_t>(
-                        cfg.dead_time_us, static_cast<std::uint32_t>(req.dead_time_us));
-                    if (static_cast<std::uint32_t>(req.exposure_us) < cfg.min_exposure_us ||
-                        static_cast<std::uint32_t>(req.exposure_us) > cfg.max_exposure_us)
-                        throw Error("scan: exposure " + std::to_string(req.exposure_us) +
-                                    " us outside the controller's " +
-                                    std::to_string(cfg.min_exposure_us) + ".." +
-                                    std::to_string(cfg.max_exposure_us) + " us");
-                    client->config_set(cfg);
-                    std::uint32_t min_period = cfg.settle_us +
-                                               static_cast<std::uint32_t>(req.exposure_us) +
-                                               cfg.dead_time_us + cfg.trig_pulse_us;
-                    period = req.period_us > 0 ? static_cast<std::uint32_t>(req.period_us)
-                                               : min_period + min_period / 10;
-                    if (period < min_period)
-                        throw Error("scan: period " + std::to_string(period) +
-                                    " us is shorter than settle + exposure + dead time (" +
-                                    std::to_string(min_period) + " us)");
+                    info = setup_controller(*client, req, n, round, incidents, period);
                     need_setup = false;
                 }
-                std::vector<proto_step_t> steps;
-                for (int s : pending)
-                    steps.push_back({static_cast<std::uint16_t>(s),
-                                     PROTO_STEP_SET_INDEX | PROTO_STEP_CAMERA,
-                                     static_cast<std::uint32_t>(req.exposure_us), period});
-                client->upload(steps, PROTO_MODE_MASTER, 1);
-                client->clear_events();
-                env.camera->stop();
-                env.camera->start();
-                // The sim camera stamps frames on the controller's clock; real cameras on the
-                // host's CLOCK_MONOTONIC, mapped from device ticks by PING round trips.
-                clock.timer_hz = info.timer_hz;
-                if (env.camera->name().rfind("sim", 0) != 0)
-                    clock = host_clock(*client, info.timer_hz);
-                client->start();
-                // Collect records and frames until the run is over and the frames are in.
-                bool done = false;
-                int confirmed = 0;
-                auto frames_deadline =
-                    std::chrono::steady_clock::now() +
-                    std::chrono::milliseconds(req.frame_timeout_ms) +
-                    std::chrono::microseconds(static_cast<long long>(period) *
-                                              static_cast<long long>(steps.size()) * 2);
-                bool stop_waiting = false;
-                while (!stop_waiting) {
-                    check_cancel(cancel);
-                    link::DeviceEvent ev;
-                    while (client->next_event(ev, done ? 0 : 5)) {
-                        using K = link::DeviceEvent::Kind;
-                        if (ev.kind == K::Records) {
-                            for (auto &r : ev.records) {
-                                records.push_back(r);
-                                if (env.on_record)
-                                    env.on_record(r, info.timer_hz);
-                                if ((r.flags & PROTO_EVT_STROBE_OK) ||
-                                    (!req.require_strobe && (r.flags & PROTO_EVT_STROBE_MISSING)))
-                                    confirmed++;
-                            }
-                        } else if (ev.kind == K::SeqDone) {
-                            done = true;
-                            if (ev.done.reason != PROTO_OK)
-                                incidents.push_back(
-                                    {{"round", round},
-                                     {"what", std::string("run ended early: ") +
-                                                  proto_status_str(static_cast<proto_status_t>(
-                                                      ev.done.reason))}});
-                            frames_deadline =
-                                std::min(frames_deadline,
-                                         std::chrono::steady_clock::now() +
-                                             std::chrono::milliseconds(req.frame_timeout_ms));
-                        } else if (ev.kind == K::Gap || ev.kind == K::Loss) {
-                            incidents.push_back({{"round", round},
-                                                 {"what", std::to_string(ev.lost) +
-                                                              " event record(s) lost from index " +
-                                                              std::to_string(ev.first_index)}});
-                        } else if (ev.kind == K::Disconnected || ev.kind == K::Restarted) {
-                            incidents.push_back({{"round", round}, {"what", ev.text}});
-                            lost = true;
-                            done = true;
-                        } else if (ev.kind == K::DeviceFault) {
-                            incidents.push_back(
-                                {{"round", round}, {"what", "controller: " + ev.text}});
-                        } else if (ev.kind == K::Log && ev.level >= PROTO_LOG_WARN) {
-                            incidents.push_back(
-                                {{"round", round}, {"what", "controller log: " + ev.text}});
-                        }
-                        if (lost)
-                            break;
-                    }
-                    camera::Frame f;
-                    while (env.camera->grab(f, done ? 10 : 0)) {
-                        frames.push_back(f);
-                        say(round ? "retry" : "capture",
-                            static_cast<int>(got.size() + std::min(frames.size(), pending.size())),
+                run_steps(
+                    *client, env, req, pending, info, period, round, cancel,
+                    [&](size_t frames) {
+                        say(stage, static_cast<int>(got.size() + std::min(frames, pending.size())),
                             n, "");
-                    }
-                    auto now = std::chrono::steady_clock::now();
-                    if (lost || (done && static_cast<int>(frames.size()) >= confirmed) ||
-                        now > frames_deadline)
-                        stop_waiting = true;
-                }
+                    },
+                    run, incidents);
             } catch (const link::LinkLost &e) {
                 incidents.push_back({{"round", round}, {"what", e.what()}});
-                lost = true;
+                run.lost = true;
             } catch (const link::DeviceError &e) {
                 if (e.status == PROTO_ERR_BUSY || e.status == PROTO_ERR_STATE) {
                     incidents.push_back({{"round", round}, {"what", e.what()}});
@@ -355,39 +406,10 @@ io::FrameStack capture_frames(const std::vector<cv::Mat> &images, const ScanRequ
                 }
             }
             env.camera->stop();
-            // Pair what this run produced; run-local step k is the pattern step pending[k].
-            std::vector<int> local(pending.size());
-            for (size_t k = 0; k < pending.size(); k++)
-                local[k] = static_cast<int>(k);
-            std::int64_t tol = static_cast<std::int64_t>(period) * 1000 / 3;
-            if (!frames.empty() && frames[0].clock == camera::Clock::DeviceTicks)
-                clock = ClockMap{info.timer_hz, 0};
-            MatchResult m = match_frames(local, records, frames, clock, tol, req.require_strobe);
-            std::vector<int> still;
-            json fails = json::array();
-            for (const auto &o : m.steps) {
-                int step = pending[static_cast<size_t>(o.step)];
-                if (o.frame >= 0) {
-                    const camera::Frame &f = frames[static_cast<size_t>(o.frame)];
-                    if (f.image.size() != cam_size)
-                        throw Error("scan: camera frame of " + std::to_string(f.image.cols) + "x" +
-                                    std::to_string(f.image.rows) +
-                                    " does not match the calibration");
-                    got[step] = f;
-                } else {
-                    still.push_back(step);
-                    last_reason[step] = o.reason;
-                    fails.push_back({{"step", step}, {"reason", o.reason}});
-                }
-            }
-            att["matched"] = m.matched();
-            att["unmatched_frames"] = m.unmatched_frames;
-            att["records"] = records.size();
-            att["frames"] = frames.size();
-            att["failures"] = fails;
+            pending =
+                attribute_frames(run, pending, req, info, period, cam_size, got, last_reason, att);
             attempts.push_back(att);
-            pending = still;
-            if (lost) {
+            if (run.lost) {
                 check_cancel(cancel);
                 say("retry", static_cast<int>(got.size()), n, "reconnecting to the controller");
                 client = &env.reconnect(env.reconnect_wait_ms);
@@ -408,16 +430,7 @@ io::FrameStack capture_frames(const std::vector<cv::Mat> &images, const ScanRequ
             rep["failed_steps"] = fl;
             throw Error("scan failed: " + what);
         }
-        io::FrameStack stack;
-        stack.bits = got.begin()->second.bits;
-        for (int i = 0; i < n; i++) {
-            const camera::Frame &f = got[i];
-            if (f.bits != stack.bits)
-                throw Error("scan: frames of different bit depths (" + std::to_string(stack.bits) +
-                            " and " + std::to_string(f.bits) + ")");
-            stack.frames.push_back(f.image);
-        }
-        return stack;
+        return stack_in_order(got, n);
     } catch (...) {
         if (!rep["capture"].contains("patterns"))
             rep["capture"] = {{"attempts", attempts}, {"incidents", incidents}};
@@ -491,7 +504,7 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
         if (fs::exists(out) && !req.overwrite)
             throw Error("scan: " + out.string() +
                         " already exists (remove it or ask to overwrite)");
-        const decode::Device device = parse_device(req.device);
+        const decode::Device device = decode::parse_device(req.device, "scan");
         say("prepare", 0, 0, "patterns");
         const patterns::PatternSet set =
             make_set(req, env.calib.projector.width, env.calib.projector.height);
@@ -520,29 +533,31 @@ ScanResult run_scan(const ScanRequest &req, ScanEnv &env,
         cv::Mat intensity, quality;
         r.decoded.intensity.convertTo(intensity, CV_32F, 1.0 / full);
         r.decoded.modulation.convertTo(quality, CV_32F, 1.0 / full);
-        size_t points = io::write_ply(partial + "/cloud.ply", r.points, intensity, quality);
-        cv::Mat depth(r.points.size(), CV_32F);
-        for (int y = 0; y < depth.rows; ++y)
-            for (int x = 0; x < depth.cols; ++x)
-                depth.at<float>(y, x) = r.points.at<cv::Vec3f>(y, x)[2];
-        cv::Vec2d range = io::write_depth_pictures(partial, depth);
+        decode::Report dr;
+        dr.geometry =
+            decode::write_geometry(partial, r.points, intensity, quality, r.decoded.reason);
         io::write_text(partial + "/manifest.json", patterns::manifest_json(set));
         if (req.keep_frames)
             io::write_frames(partial + "/frames", stack.frames);
         times.add("write_outputs", sw.elapsed_ms());
-        rep["method"] = patterns::method_name(set.method);
-        rep["point_count"] = points;
-        rep["device"] = r.device;
-        rep["depth_range_mm"] = {range[0], range[1]};
-        const cv::Size cam_size(env.calib.camera.width, env.calib.camera.height);
-        rep["camera"] = {
-            {"width", cam_size.width}, {"height", cam_size.height}, {"bits", stack.bits}};
-        json st = json::object();
-        for (const auto &s : times.stages)
-            st[s.first] = s.second;
-        rep["timings_ms"] = st;
-        rep["peak_memory_kib"] = core::peak_rss_kib();
-        rep["status"] = "ok";
+        const size_t points = dr.geometry.point_count;
+        dr.method = patterns::method_name(set.method);
+        dr.version = set.version;
+        dr.device = r.device;
+        dr.frames = n;
+        dr.camera_width = env.calib.camera.width;
+        dr.camera_height = env.calib.camera.height;
+        dr.camera_bits = stack.bits;
+        dr.reason = r.decoded.reason;
+        dr.times = times;
+        dr.outputs = dr.geometry.files;
+        dr.outputs.push_back("manifest.json");
+        if (req.keep_frames)
+            dr.outputs.push_back("frames/");
+        // The decode report with the scan's own keys (request, capture, status).
+        dr.extra = rep;
+        dr.extra["status"] = "ok";
+        rep = decode::report_json(dr);
         io::write_text(partial + "/report.json", json_text(rep, 2) + "\n");
         if (fs::exists(out)) // overwrite was asked for (checked above)
             fs::remove_all(out);

@@ -25,7 +25,7 @@
 namespace fringe::scan {
 
 struct ScanRequest {
-    std::string method = "psp"; // psp, gray, gray-psp, heterodyne, ftp
+    std::string method = "psp"; // a scannable row of patterns/methods.hpp
     std::string axes = "x";     // x, y, xy (not for ftp)
     int exposure_us = 4000;
     int period_us = 0;           // 0: the shortest the controller accepts plus 10 %
@@ -35,14 +35,15 @@ struct ScanRequest {
     bool require_strobe = true;  // false: the camera has no strobe output wired to CAM_STROBE
     bool keep_frames = false;    // also write frames/frame_NNNN.png
     bool overwrite = false;      // replace an existing OUT
-    std::string device = "auto"; // decoder: auto, opencl, cpu
+    std::string device = "auto"; // decoder: a word of decode/device.hpp
     std::string out_dir;
 };
 
 // The one place of the scan option rules (the control socket, `fringe scan`, the daemon's
-// `method` setting): method psp, gray, gray-psp, heterodyne or ftp; axes x, y or xy (ftp: x);
-// device auto, opencl or cpu; out without NUL bytes. Each throws fringe::Error naming `where` and
-// the value.
+// `method` setting): a scannable method of the method table (patterns/methods.hpp: psp, gray,
+// gray-psp, heterodyne, ftp); axes x, y or xy (x only for a method that codes columns only);
+// device auto, opencl, cpu-ref or cpu (decode/device.hpp); out without NUL bytes. Each throws
+// fringe::Error naming `where` and the value.
 void check_method(const std::string &method, const std::string &where);
 void check_scan_request(const ScanRequest &r, const std::string &where = "scan request");
 

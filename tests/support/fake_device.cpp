@@ -1,5 +1,5 @@
 // Fake controller for tests: see fake_device.hpp.
-#include "link/fake_device.hpp"
+#include "support/fake_device.hpp"
 
 #include "fringe/crc32c.h"
 #include "fringe/frame.h"
