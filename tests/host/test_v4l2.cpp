@@ -1,6 +1,9 @@
 // V4L2 backend against a fake device behind the V4l2Sys seam: format negotiation, controls
 // (fixed exposure, gain, trigger mode), mmap streaming, and injected drops, duplicated and late
-// buffers, EIO, error-flagged buffers and EBUSY. Also the pixel conversions.
+// buffers, error-flagged buffers, EBUSY, and the faults as videobuf2 drivers show them (checked
+// against vivid under QEMU, tests/vm/): a fatal stream error (POLLERR, then EIO from every DQBUF),
+// an unplug (POLLERR | POLLHUP, ENODEV), the 32-bit sequence wrapping, and timestamps off
+// CLOCK_MONOTONIC. Also the pixel conversions.
 #include "camera/v4l2_camera.hpp"
 
 #include <linux/videodev2.h>
@@ -28,7 +31,7 @@ namespace {
 
 constexpr std::uint32_t kTriggerCid = V4L2_CID_USER_BASE + 0x1000;
 
-enum class Next { Frame, Drop, Duplicate, Late, Eio, ErrorFlag };
+enum class Next { Frame, Drop, Duplicate, Late, Eio, ErrorFlag, Unplug, TimeWrap };
 
 struct FakeV4l2 : V4l2Sys {
     std::set<std::uint32_t> formats{V4L2_PIX_FMT_GREY, V4L2_PIX_FMT_Y10, V4L2_PIX_FMT_YUYV};
@@ -37,8 +40,11 @@ struct FakeV4l2 : V4l2Sys {
     std::vector<std::vector<std::uint8_t>> bufs;
     std::deque<unsigned> queued;
     bool streaming = false, busy_fmt = false, has_exposure = true, has_trigger = true;
+    // videobuf2's states after vb2_queue_error() and after the device is unregistered.
+    bool failed = false, unplugged = false;
+    bool endless_duplicates = false; // a driver stuck on one frame number
     std::deque<Next> script;
-    std::uint32_t seq = 0;
+    std::uint32_t seq = 0, delivered = 0;
     bool have_prev = false;
     std::map<std::uint32_t, std::int32_t> ctrl;
     int opened = 0, closed = 0, unmapped = 0;
@@ -102,6 +108,14 @@ struct FakeV4l2 : V4l2Sys {
             }
     }
     int ioctl(int, unsigned long req, void *arg) override {
+        if (unplugged) {
+            errno = ENODEV;
+            return -1;
+        }
+        if (failed && (req == VIDIOC_DQBUF || req == VIDIOC_QBUF)) {
+            errno = EIO;
+            return -1;
+        }
         switch (req) {
             case VIDIOC_QUERYCAP: {
                 auto *c = static_cast<v4l2_capability *>(arg);
@@ -165,25 +179,36 @@ struct FakeV4l2 : V4l2Sys {
                 Next n = script.empty() ? Next::Frame : script.front();
                 if (!script.empty())
                     script.pop_front();
-                if (n == Next::Eio) {
+                if (n == Next::Eio) { // vb2_queue_error(): the queue stays failed until STREAMOFF
+                    failed = true;
                     errno = EIO;
+                    return -1;
+                }
+                if (n == Next::Unplug) {
+                    unplugged = true;
+                    errno = ENODEV;
                     return -1;
                 }
                 unsigned idx = queued.front();
                 queued.pop_front();
                 if (n == Next::Drop)
                     seq++; // the driver lost a frame: the next one's sequence jumps
-                std::uint32_t s = (n == Next::Duplicate && have_prev) ? seq - 1 : seq++;
+                std::uint32_t s =
+                    ((n == Next::Duplicate || endless_duplicates) && have_prev) ? seq - 1 : seq++;
                 have_prev = true;
                 fill(idx, s);
                 std::memset(b, 0, sizeof *b);
                 b->index = idx;
                 b->sequence = s;
                 b->bytesused = pix.sizeimage;
-                b->timestamp.tv_sec = 10;
-                b->timestamp.tv_usec = static_cast<long>(s) * 1000;
+                b->timestamp.tv_sec = 10; // 1 ms per buffer handed out, from 10 s
+                b->timestamp.tv_usec = static_cast<long>(delivered++) * 1000;
                 if (n == Next::ErrorFlag)
                     b->flags |= V4L2_BUF_FLAG_ERROR;
+                if (n == Next::TimeWrap) { // vivid's "Wrap Timestamp: 64 Bit": 16 s before 2^63 ns
+                    b->timestamp.tv_sec = 9223372036 - 16;
+                    b->timestamp.tv_usec = 854775;
+                }
                 return 0;
             }
             case VIDIOC_STREAMON:
@@ -191,6 +216,7 @@ struct FakeV4l2 : V4l2Sys {
                 return 0;
             case VIDIOC_STREAMOFF:
                 streaming = false;
+                failed = false;
                 return 0;
             case VIDIOC_QUERYCTRL: {
                 auto *q = static_cast<v4l2_queryctrl *>(arg);
@@ -236,6 +262,14 @@ struct FakeV4l2 : V4l2Sys {
         if (!script.empty() && script.front() == Next::Late) {
             script.pop_front();
             return 0; // nothing within the timeout: the buffer comes late
+        }
+        if (!script.empty() && script.front() == Next::Unplug) {
+            fds[0].revents = POLLERR | POLLHUP | POLLPRI; // v4l2_poll() of an unregistered node
+            return 1;
+        }
+        if (failed || (!script.empty() && script.front() == Next::Eio)) {
+            fds[0].revents = POLLERR; // vb2_core_poll() once q->error is set
+            return 1;
         }
         fds[0].revents = streaming && !queued.empty() ? POLLIN : 0;
         return fds[0].revents ? 1 : 0;
@@ -354,8 +388,8 @@ void test_streaming_faults(void **) {
     auto cam = open_v4l2("/fake/video0", grey160(), fake);
     cam->start();
     assert_true(fake.streaming);
-    fake.script = {Next::Frame, Next::Drop,      Next::Duplicate, Next::Late,
-                   Next::Eio,   Next::ErrorFlag, Next::Frame};
+    fake.script = {Next::Frame, Next::Drop,      Next::Duplicate,
+                   Next::Late,  Next::ErrorFlag, Next::Frame};
     Frame f;
     assert_true(cam->grab(f, 100));
     assert_int_equal(f.sequence, 0);
@@ -368,10 +402,12 @@ void test_streaming_faults(void **) {
     // The duplicate of 2 is discarded; then the late buffer: grab times out first.
     assert_false(cam->grab(f, 10));
     assert_int_equal(cam->stats().duplicates, 1);
-    // EIO and an error-flagged buffer are skipped and counted; the next good frame arrives.
+    // The error-flagged buffer (sequence 3) is discarded and counted as an error, not also as
+    // a drop: its number was used; the next good frame (4) arrives.
     assert_true(cam->grab(f, 100));
-    assert_int_equal(cam->stats().errors, 2);
-    assert_true(f.sequence > 2);
+    assert_int_equal(cam->stats().errors, 1);
+    assert_int_equal(f.sequence, 4);
+    assert_int_equal(cam->stats().drops, 1);
     assert_int_equal(cam->stats().frames, 3);
     cam->stop();
     assert_false(fake.streaming);
@@ -380,23 +416,95 @@ void test_streaming_faults(void **) {
     assert_true(e.find("grab before start") != std::string::npos);
 }
 
-void test_persistent_eio(void **) {
+void test_fatal_eio(void **) {
+    // vb2: once the driver fails the queue, poll says POLLERR and DQBUF (and QBUF) EIO until
+    // STREAMOFF. That ends the stream with a clear error, the first time and every time after.
     FakeV4l2 fake;
     auto cam = open_v4l2("/fake/video0", grey160(), fake);
     cam->start();
-    fake.script = {Next::Eio, Next::Eio, Next::Eio, Next::Eio, Next::Eio};
+    fake.script = {Next::Frame, Next::Eio};
     Frame f;
+    assert_true(cam->grab(f, 100));
     std::string e = error_of([&] { cam->grab(f, 100); });
-    assert_true(e.find("keeps failing with EIO") != std::string::npos);
+    assert_true(e.find("v4l2:/fake/video0: the driver stopped the stream with a fatal error "
+                       "(VIDIOC_DQBUF: EIO)") != std::string::npos);
+    e = error_of([&] { cam->grab(f, 100); });
+    assert_true(e.find("fatal error") != std::string::npos);
+    cam->stop();
+    cam->start(); // a new stream works again
+    assert_true(cam->grab(f, 100));
+}
+
+void test_unplug(void **) {
+    FakeV4l2 fake;
+    auto cam = open_v4l2("/fake/video0", grey160(), fake);
+    cam->start();
+    fake.script = {Next::Frame, Next::Unplug};
+    Frame f;
+    assert_true(cam->grab(f, 100));
+    std::string e = error_of([&] { cam->grab(f, 100); });
+    assert_true(e.find("v4l2:/fake/video0: the device was unplugged") != std::string::npos);
+    cam.reset(); // stop and close on a vanished device: no crash, fd closed
+    assert_int_equal(fake.opened, fake.closed);
+}
+
+void test_sequence_wrap(void **) {
+    // v4l2_buffer.sequence is 32 bits: across the wrap the frames continue (64-bit numbers),
+    // no duplicates, no drops.
+    FakeV4l2 fake;
+    auto cam = open_v4l2("/fake/video0", grey160(), fake);
+    cam->start();
+    fake.seq = 0xFFFFFFFEu;
+    fake.script = {Next::Frame, Next::Frame, Next::Frame, Next::Drop, Next::Frame};
+    Frame f;
+    const std::uint64_t want[] = {0xFFFFFFFEull, 0xFFFFFFFFull, 0x100000000ull, 0x100000002ull};
+    for (std::uint64_t w : want) {
+        assert_true(cam->grab(f, 100));
+        assert_int_equal(f.sequence, w);
+    }
+    assert_int_equal(cam->stats().frames, 4);
+    assert_int_equal(cam->stats().duplicates, 0);
+    assert_int_equal(cam->stats().drops, 1);
+}
+
+void test_endless_duplicates(void **) {
+    // Buffers keep coming but each repeats the last number: the grab's timeout still holds.
+    FakeV4l2 fake;
+    auto cam = open_v4l2("/fake/video0", grey160(), fake);
+    cam->start();
+    Frame f;
+    assert_true(cam->grab(f, 100));
+    fake.endless_duplicates = true;
+    assert_false(cam->grab(f, 20));
+    assert_true(cam->stats().duplicates > 0);
+    assert_int_equal(cam->stats().frames, 1);
+}
+
+void test_timestamp_off_clock(void **) {
+    FakeV4l2 fake;
+    auto cam = open_v4l2("/fake/video0", grey160(), fake);
+    cam->start();
+    fake.script = {Next::Frame, Next::TimeWrap};
+    Frame f;
+    assert_true(cam->grab(f, 100));
+    std::string e = error_of([&] { cam->grab(f, 100); });
+    assert_true(e.find("is ahead of CLOCK_MONOTONIC") != std::string::npos);
+    assert_true(e.find("wrapped or is not monotonic") != std::string::npos);
 }
 
 } // namespace
 
 int main() {
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_convert),        cmocka_unit_test(test_configure_and_controls),
-        cmocka_unit_test(test_config_errors),  cmocka_unit_test(test_streaming_faults),
-        cmocka_unit_test(test_persistent_eio),
+        cmocka_unit_test(test_convert),
+        cmocka_unit_test(test_configure_and_controls),
+        cmocka_unit_test(test_config_errors),
+        cmocka_unit_test(test_streaming_faults),
+        cmocka_unit_test(test_fatal_eio),
+        cmocka_unit_test(test_unplug),
+        cmocka_unit_test(test_sequence_wrap),
+        cmocka_unit_test(test_timestamp_off_clock),
+        cmocka_unit_test(test_endless_duplicates),
     };
     return cmocka_run_group_tests_name("v4l2", tests, nullptr, nullptr);
 }

@@ -23,6 +23,15 @@ bool SequenceTracker::accept(std::uint64_t sequence, CameraStats &stats) {
     return true;
 }
 
+void SequenceTracker::discard(std::uint64_t sequence, CameraStats &stats) {
+    if (have_ && sequence <= last_)
+        return;
+    if (have_ && sequence > last_ + 1)
+        stats.drops += sequence - last_ - 1;
+    have_ = true;
+    last_ = sequence;
+}
+
 namespace {
 
 class ReplayCamera : public Camera {

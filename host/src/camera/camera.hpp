@@ -84,6 +84,10 @@ std::unique_ptr<Camera> open_replay(const std::string &dir);
 class SequenceTracker {
   public:
     bool accept(std::uint64_t sequence, CameraStats &stats);
+    // A frame the backend discards (a buffer the driver flagged as corrupt, counted in
+    // stats.errors by the caller): its number is used up, so it is not a drop, but a gap before
+    // it still is.
+    void discard(std::uint64_t sequence, CameraStats &stats);
     void reset() { have_ = false; }
 
   private:

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
@@ -12,6 +13,7 @@
 #include <fcntl.h>
 #include <sys/ioctl.h>
 #include <sys/mman.h>
+#include <time.h>
 #include <unistd.h>
 
 namespace fringe::camera {
@@ -159,6 +161,7 @@ class V4l2Camera : public Camera {
         xioctl(VIDIOC_STREAMON, &type, "VIDIOC_STREAMON");
         streaming_ = true;
         tracker_.reset();
+        have_seq_ = false;
     }
 
     void stop() override {
@@ -173,51 +176,63 @@ class V4l2Camera : public Camera {
     bool grab(Frame &f, int timeout_ms) override {
         if (!streaming_)
             throw CameraError(name_ + ": grab before start");
-        for (;;) {
+        // The timeout bounds the whole call: a driver that keeps handing out buffers this
+        // discards (duplicates, error-flagged) does not hold it forever.
+        const auto deadline =
+            std::chrono::steady_clock::now() + std::chrono::milliseconds(timeout_ms);
+        for (bool first = true;; first = false) {
+            int wait_ms = timeout_ms;
+            if (timeout_ms >= 0 && !first) {
+                auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+                                deadline - std::chrono::steady_clock::now())
+                                .count();
+                if (left <= 0)
+                    return false;
+                wait_ms = static_cast<int>(left);
+            }
             pollfd p{fd_, POLLIN, 0};
-            int r = sys_.poll(&p, 1, timeout_ms);
+            int r = sys_.poll(&p, 1, wait_ms);
             if (r < 0 && errno == EINTR)
                 continue;
             if (r < 0)
                 throw CameraError(name_ + ": poll failed: " + std::strerror(errno));
             if (r == 0)
                 return false;
-            if (p.revents & POLLERR)
-                throw CameraError(name_ + ": device error (POLLERR): unplugged or stream stopped");
             v4l2_buffer b{};
             b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
             b.memory = V4L2_MEMORY_MMAP;
+            // On POLLERR the DQBUF below says why (ENODEV: unplugged, EIO: the stream failed).
             if (sys_.ioctl(fd_, VIDIOC_DQBUF, &b) != 0) {
-                if (errno == EAGAIN)
+                int e = errno;
+                if (e == EAGAIN && !(p.revents & POLLERR))
                     continue;
-                if (errno == EIO) {
-                    // An internal driver error; the buffer may have been dequeued anyway, so
-                    // it is queued again (EINVAL when it was not). Persistent EIO is fatal.
-                    stats_.errors++;
-                    if (++eio_run_ > 3)
-                        throw CameraError(name_ + ": VIDIOC_DQBUF keeps failing with EIO");
-                    if (b.index < buffers_.size()) {
-                        v4l2_buffer q = b;
-                        sys_.ioctl(fd_, VIDIOC_QBUF, &q);
-                    }
-                    continue;
-                }
-                throw CameraError(name_ + ": VIDIOC_DQBUF: " + std::strerror(errno));
+                if (e == ENODEV || (p.revents & POLLHUP))
+                    throw CameraError(name_ + ": the device was unplugged (VIDIOC_DQBUF: " +
+                                      std::strerror(e) + ")");
+                if (e == EIO)
+                    // videobuf2 returns EIO only once the driver has marked the queue failed
+                    // (vb2_queue_error); every later DQBUF and QBUF fails the same way until
+                    // the stream is stopped, so this is the end of the stream, not one frame.
+                    throw CameraError(name_ + ": the driver stopped the stream with a fatal "
+                                              "error (VIDIOC_DQBUF: EIO)");
+                if (p.revents & POLLERR)
+                    throw CameraError(
+                        name_ + ": device error (POLLERR; VIDIOC_DQBUF: " + std::strerror(e) + ")");
+                throw CameraError(name_ + ": VIDIOC_DQBUF: " + std::strerror(e));
             }
-            eio_run_ = 0;
             if (b.index >= buffers_.size())
                 throw CameraError(name_ + ": driver returned buffer index " +
                                   std::to_string(b.index));
-            bool keep = !(b.flags & V4L2_BUF_FLAG_ERROR);
-            if (!keep)
+            const std::uint64_t seq = unwrap_sequence(b.sequence);
+            if (b.flags & V4L2_BUF_FLAG_ERROR) {
                 stats_.errors++;
-            if (keep && tracker_.accept(b.sequence, stats_)) {
+                tracker_.discard(seq, stats_);
+            } else if (tracker_.accept(seq, stats_)) {
                 size_t used = b.bytesused ? b.bytesused : buffers_[b.index].len;
                 f.image = convert_v4l2(buffers_[b.index].ptr, std::min(used, buffers_[b.index].len),
                                        fourcc_, width_, height_, stride_, &f.bits);
-                f.sequence = b.sequence;
-                f.timestamp_ns = static_cast<std::int64_t>(b.timestamp.tv_sec) * 1000000000 +
-                                 static_cast<std::int64_t>(b.timestamp.tv_usec) * 1000;
+                f.sequence = seq;
+                f.timestamp_ns = checked_timestamp(b.timestamp);
                 f.clock = Clock::HostMonotonic;
                 queue(b.index);
                 return true;
@@ -242,8 +257,48 @@ class V4l2Camera : public Camera {
             std::string msg = name_ + ": " + what + ": " + std::strerror(e);
             if (e == EBUSY)
                 msg += " (the device is in use by another program)";
+            if (e == ENODEV)
+                msg += " (the device was unplugged)";
             throw CameraError(msg);
         }
+    }
+
+    // v4l2_buffer.sequence is 32 bits and wraps (after 2^32 frames, or sooner where a driver
+    // starts it high); the frame number handed on is the 64-bit continuation, so a wrap is
+    // neither a run of duplicates nor a drop.
+    std::uint64_t unwrap_sequence(std::uint32_t s) {
+        if (!have_seq_) {
+            have_seq_ = true;
+            seq_ = s;
+            return seq_;
+        }
+        auto d = static_cast<std::int32_t>(s - static_cast<std::uint32_t>(seq_));
+        if (d > 0) {
+            seq_ += static_cast<std::uint64_t>(d);
+            return seq_;
+        }
+        const auto back = static_cast<std::uint64_t>(-static_cast<std::int64_t>(d));
+        return back <= seq_ ? seq_ - back : 0; // an older or repeated frame: a duplicate
+    }
+
+    // Buffer timestamps must be CLOCK_MONOTONIC (the scan pairs them with the controller's
+    // records on that clock). A driver whose clock wrapped, or stamps another clock, gives
+    // times far from now; that is refused by name rather than handed on as a wrong time.
+    std::int64_t checked_timestamp(const timeval &tv) {
+        const std::uint64_t ns = static_cast<std::uint64_t>(tv.tv_sec) * 1000000000ull +
+                                 static_cast<std::uint64_t>(tv.tv_usec) * 1000ull;
+        timespec now{};
+        clock_gettime(CLOCK_MONOTONIC, &now);
+        const std::int64_t now_ns =
+            static_cast<std::int64_t>(now.tv_sec) * 1000000000 + now.tv_nsec;
+        // Drivers may stamp the end of a frame still being read out: a little ahead is normal.
+        constexpr std::int64_t kAhead = 1000000000;
+        if (ns > static_cast<std::uint64_t>(now_ns + kAhead))
+            throw CameraError(name_ + ": buffer timestamp " + std::to_string(ns / 1000000000ull) +
+                              " s is ahead of CLOCK_MONOTONIC (" +
+                              std::to_string(now_ns / 1000000000) +
+                              " s): the driver's clock wrapped or is not monotonic");
+        return static_cast<std::int64_t>(ns);
     }
 
     void queue(unsigned index) {
@@ -393,7 +448,8 @@ class V4l2Camera : public Camera {
     int width_ = 0, height_ = 0, stride_ = 0;
     std::vector<Buffer> buffers_;
     bool streaming_ = false;
-    int eio_run_ = 0;
+    bool have_seq_ = false;
+    std::uint64_t seq_ = 0;
     SequenceTracker tracker_;
     CameraStats stats_;
 };
