@@ -6,7 +6,7 @@ set -euo pipefail
 PKGS=(
   build-essential pkg-config make cmake
   gcc-arm-none-eabi libnewlib-arm-none-eabi binutils-arm-none-eabi
-  qemu-system-arm qemu-system-x86 busybox-static v4l-utils usbip
+  qemu-system-arm qemu-system-x86 busybox-static v4l-utils usbip usbutils
   libcmocka-dev
   ocl-icd-opencl-dev opencl-headers opencl-c-headers opencl-clhpp-headers pocl-opencl-icd clinfo
   libopencv-dev libopencv-contrib-dev

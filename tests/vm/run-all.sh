@@ -8,6 +8,7 @@ BUILD=${BUILD:-build}
 RUN=tests/vm/vm-run.sh
 TESTS=(
   "v4l2-vivid|vivid:n_devs=1,node_types=0x1|$BUILD/tests/vm/test_vm_v4l2"
+  "usb-vhci|vhci-hcd|tests/vm/usb-vhci.sh"
 )
 pass=0 fail=0 failed=()
 start=$(date +%s)

@@ -13,3 +13,10 @@ vm-tests: $(VM_TEST_BINS)
 test-vm: deps
 	@$(MAKE) --no-print-directory -j$(JOBS) vm-tests $(HOST_PROGRAMS)
 	@BUILD=$(BUILD) tests/vm/run-all.sh
+
+# The controller's USB device core (firmware/usb/usbd.c, unchanged) built for Linux and served over
+# USB/IP to the guest's vhci_hcd.
+$(BUILD)/tests/vm/usbip_device: tests/vm/usbip_device.c firmware/usb/usbd.c firmware/usb/usbd.h firmware/usb/usb_std.h
+	@mkdir -p $(@D)
+	$(CC) -std=c11 -O2 -g -Wall -Wextra -Werror -Ifirmware -o $@ tests/vm/usbip_device.c firmware/usb/usbd.c
+VM_TEST_BINS += $(BUILD)/tests/vm/usbip_device
