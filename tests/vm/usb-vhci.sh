@@ -3,6 +3,7 @@
 # core served over USB/IP (tests/vm/usbip_device.c) in front of the firmware core
 # (fringe-trigger-sim), then Linux's own USB stack enumerates it and the host programs use it:
 # lsusb -v, the BOS and MS OS 2.0 descriptor set through usbfs (test_vm_usb), `fringe devices`,
+# the firmware conformance client (basic) through the host's USB link (usb_relay),
 # fringed on usb:// with `fringe status`, and a detach while the daemon holds the link.
 set -euo pipefail
 B=${BUILD:-build}
@@ -15,7 +16,7 @@ now() { date +%s.%N; }
 since() { awk -v a="$1" -v b="$(now)" 'BEGIN { printf "%.2f", b - a }'; }
 
 [ -e /sys/devices/platform/vhci_hcd.0/attach ] || fail "vhci_hcd is not loaded"
-"$B/bin/fringe-trigger-sim" --socket "$T/fw.sock" >"$T/sim.log" 2>&1 &
+"$B/bin/fringe-trigger-sim" --socket "$T/fw.sock" --virtual-time >"$T/sim.log" 2>&1 &
 pids+=($!)
 for _ in $(seq 100); do [ -S "$T/fw.sock" ] && break; sleep 0.1; done
 [ -S "$T/fw.sock" ] || fail "the firmware sim did not open $T/fw.sock"
@@ -57,6 +58,18 @@ t1=$(now)
 cat "$T/devices.txt"
 grep -q "FRINGEVM0001" "$T/devices.txt" || fail "fringe devices does not list the controller"
 echo "usb: fringe devices $(since "$t1") s"
+
+# The firmware conformance client, its bytes through libusb, usbfs and vhci_hcd.
+t1=$(now)
+"$B/tests/vm/usb_relay" --listen "$T/relay.sock" >"$T/relay.log" 2>&1 &
+rpid=$!
+pids+=($rpid)
+for _ in $(seq 100); do [ -S "$T/relay.sock" ] && break; sleep 0.1; done
+[ -S "$T/relay.sock" ] || { cat "$T/relay.log"; fail "usb_relay did not open the link"; }
+timeout 240 "$B/tests/firmware/fw_conformance" --connect "$T/relay.sock" --target sim --scenario basic ||
+  { cat "$T/relay.log"; fail "fw_conformance basic over usb://"; }
+kill "$rpid"; wait "$rpid" 2>/dev/null || true # releases the interface for fringed
+echo "usb: fw_conformance basic over usb:// $(since "$t1") s"
 
 "$B/bin/fringed" --socket "$T/f.sock" --controller usb:// --camera sim >"$T/fringed.log" 2>&1 &
 dpid=$!

@@ -1,7 +1,7 @@
 # Real kernels in the loop (tests/vm/README.md): each tests/vm/test_vm_*.cpp is built like a host
 # test and run inside Debian's own kernel under QEMU by tests/vm/vm-run.sh; `make test-vm` runs
-# the whole set (tests/vm/run-all.sh), `make test-vm-one VM_TEST=name` one of them.
-VM_TEST_SRCS := $(wildcard tests/vm/test_vm_*.cpp)
+# the whole set, with their helper programs (tests/vm/run-all.sh), `make test-vm-one VM_TEST=name` one of them.
+VM_TEST_SRCS := $(wildcard tests/vm/test_vm_*.cpp) tests/vm/usb_relay.cpp
 VM_TEST_BINS := $(patsubst tests/vm/%.cpp,$(BUILD)/tests/vm/%,$(VM_TEST_SRCS))
 
 $(BUILD)/tests/vm/%: tests/vm/%.cpp $(HOST_LIB) $(COMMON_HOST_LIB)
