@@ -75,6 +75,9 @@ cleanup() {
 trap cleanup EXIT
 trap 'exit 130' INT TERM HUP
 
+# One fetch and one initramfs build at a time (parallel runs share the cache).
+exec 9>"$VMDIR/.lock"
+flock 9 || die "cannot lock $VMDIR/.lock"
 if [ ! -f "$KDIR/.complete" ]; then
   TMP=$(mktemp -d "$VMDIR/tmp.XXXXXX")
   # apt drops privileges to _apt for downloads; a folder it can write avoids a warning.
@@ -122,6 +125,9 @@ if [ ! -f "$INITRD" ] || [ "$INIT_SRC" -nt "$INITRD" ] || [ "$0" -nt "$INITRD" ]
   mv "$TMP/initrd" "$INITRD"
   rm -rf "$TMP"; TMP=""
 fi
+
+flock -u 9
+exec 9>&-
 
 # --- one boot -----------------------------------------------------------------------------------
 TMP=$(mktemp -d "$VMDIR/run-$NAME.XXXXXX")

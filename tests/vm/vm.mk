@@ -1,6 +1,6 @@
 # Real kernels in the loop (tests/vm/README.md): each tests/vm/test_vm_*.cpp is built like a host
 # test and run inside Debian's own kernel under QEMU by tests/vm/vm-run.sh; `make test-vm` runs
-# the whole set, with their helper programs (tests/vm/run-all.sh), `make test-vm-one VM_TEST=name` one of them.
+# the whole set with its helper programs (tests/vm/run-all.sh); `make test` runs it last.
 VM_TEST_SRCS := $(wildcard tests/vm/test_vm_*.cpp) tests/vm/usb_relay.cpp
 VM_TEST_BINS := $(patsubst tests/vm/%.cpp,$(BUILD)/tests/vm/%,$(VM_TEST_SRCS))
 
@@ -11,7 +11,8 @@ $(BUILD)/tests/vm/%: tests/vm/%.cpp $(HOST_LIB) $(COMMON_HOST_LIB)
 .PHONY: test-vm vm-tests
 vm-tests: $(VM_TEST_BINS)
 test-vm: deps
-	@$(MAKE) --no-print-directory -j$(JOBS) vm-tests $(HOST_PROGRAMS)
+	@$(MAKE) --no-print-directory -j$(JOBS) vm-tests $(HOST_PROGRAMS) $(BUILD)/bin/fringe-trigger-sim \
+	  $(BUILD)/tests/firmware/fw_conformance
 	@BUILD=$(BUILD) tests/vm/run-all.sh
 
 # The controller's USB device core (firmware/usb/usbd.c, unchanged) built for Linux and served over
@@ -20,3 +21,7 @@ $(BUILD)/tests/vm/usbip_device: tests/vm/usbip_device.c firmware/usb/usbd.c firm
 	@mkdir -p $(@D)
 	$(CC) -std=c11 -O2 -g -Wall -Wextra -Werror -Ifirmware -o $@ tests/vm/usbip_device.c firmware/usb/usbd.c
 VM_TEST_BINS += $(BUILD)/tests/vm/usbip_device
+
+# Part of `make test` (about 2.5 minutes: one boot per line of run-all.sh).
+TEST_DEPS += $(VM_TEST_BINS)
+TEST_BINS += tests/vm/run-all.sh
