@@ -43,9 +43,6 @@ mount -t tmpfs tmp /host/tmp
 mount -t tmpfs run /host/run
 mkdir -p /host/tmp/vm-out
 mount --bind /out /host/tmp/vm-out
-mount --bind /lib/modules/$KVER /host/lib/modules 2>/dev/null ||
-  mount -t tmpfs mods /host/lib/modules 2>/dev/null
-mkdir -p /host/lib/modules/$KVER 2>/dev/null && mount --bind /lib/modules/$KVER /host/lib/modules/$KVER 2>/dev/null
 cp /bin/busybox /host/tmp/vm-busybox
 ip link set lo up 2>/dev/null
 cut -d' ' -f1 /proc/uptime >/out/boot-s

@@ -10,7 +10,8 @@
 # busybox-static plus the 9p/virtio modules. --modules are loaded (busybox modprobe, ARGS are the
 # module parameters, commas for spaces) before the program starts. Inside the guest the program runs
 # as root with cwd = the repository root, /tmp a tmpfs, FRINGE_VM=1, FRINGE_VM_OUT a writable folder
-# shared with this machine, FRINGE_VM_BUSYBOX the guest's busybox (modprobe, rmmod, ...).
+# shared with this machine, FRINGE_VM_BUSYBOX the guest's busybox. Modules are loaded by the
+# guest's init before the program starts (the host root has no tree for the guest's kernel).
 #
 # Exit status: the program's; 124 when the hard timeout ended QEMU (with the guest console's tail);
 # 125 when the VM could not be set up (one line says why). Nothing is left behind: the QEMU process
