@@ -186,8 +186,8 @@ void noise_does_not_break_correct_orders(void **) {
 }
 
 // The depth filter: a lone point and an isolated pair of points 10 mm off a plane go; the plane,
-// its edge, and a one-pixel-wide ridge that rises slowly stay; a corner point with two
-// neighbours, one of them close, stays.
+// its edge, and a one-pixel-wide ridge that rises slowly stay; points with fewer than 6 valid
+// neighbours are left to the support filter.
 void depth_filter_rejects_lone_points_and_pairs(void **) {
     cv::Mat pts(20, 20, CV_32FC3), reason(20, 20, CV_8U, cv::Scalar(decode::kValid));
     for (int y = 0; y < 20; ++y)
@@ -213,10 +213,13 @@ void depth_filter_rejects_lone_points_and_pairs(void **) {
     few.at<cv::Vec3f>(0, 0) = cv::Vec3f(0, 0, 300);
     few.at<cv::Vec3f>(0, 1) = cv::Vec3f(1, 0, 300.5f);
     few.at<cv::Vec3f>(1, 1) = cv::Vec3f(1, 1, 305);
-    decode::reject_depth_outliers(few, r2, cv::Mat(3, 3, CV_32F, cv::Scalar(1.0f)));
+    // Fewer than 6 valid neighbours: no surface to compare with; the support filter
+    // (reject_isolated) decides about such points.
+    assert_int_equal(
+        decode::reject_depth_outliers(few, r2, cv::Mat(3, 3, CV_32F, cv::Scalar(1.0f))), 0);
     assert_int_equal(r2.at<uchar>(0, 0), decode::kValid);
     assert_int_equal(r2.at<uchar>(0, 1), decode::kValid);
-    assert_int_equal(r2.at<uchar>(1, 1), decode::kDepthOutlier);
+    assert_int_equal(r2.at<uchar>(1, 1), decode::kValid);
 }
 
 } // namespace
