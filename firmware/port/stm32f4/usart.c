@@ -42,7 +42,9 @@ void usart_init(uint32_t pclk_hz, uint32_t baud) {
 /* Moves bytes from the ring to the data register while it is empty. Interrupts masked. */
 static void tx_pump(void) {
     const uint8_t *at;
-    while ((USART_SR(USART1_BASE) & USART_SR_TXE) && ring_peek(&tx, &at) > 0) {
+    /* The ring first: an empty ring costs no register read (under QEMU each read takes the
+     * emulator's global lock, which the USART's input needs too). */
+    while (ring_peek(&tx, &at) > 0 && (USART_SR(USART1_BASE) & USART_SR_TXE)) {
         USART_DR(USART1_BASE) = *at;
         ring_skip(&tx, 1);
     }
