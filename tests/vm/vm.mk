@@ -22,6 +22,6 @@ $(BUILD)/tests/vm/usbip_device: tests/vm/usbip_device.c firmware/usb/usbd.c firm
 	$(CC) -std=c11 -O2 -g -Wall -Wextra -Werror -Ifirmware -o $@ tests/vm/usbip_device.c firmware/usb/usbd.c
 VM_TEST_BINS += $(BUILD)/tests/vm/usbip_device
 
-# Part of `make test` (about 2.5 minutes: one boot per line of run-all.sh).
+# Part of `make test` (1.5-2.5 minutes: one boot per line of run-all.sh).
 TEST_DEPS += $(VM_TEST_BINS)
 TEST_BINS += tests/vm/run-all.sh
