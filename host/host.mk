@@ -1,7 +1,7 @@
 # Host (C++17): library of every module under host/src/<module>/, the two programs, their tests.
 # Conventions (no edits needed when adding files):
 #   host/src/<module>/*.cpp      -> $(BUILD)/lib/libfringe_host.a
-#   host/src/<module>/*.cl       -> embedded: `extern const char fringe_cl_<file>[];` (see ocl_sources.hpp)
+#   host/src/<module>/*.cl       -> embedded: `extern const char fringe_cl_<file>[];`, built by ocl::Runtime
 #   host/app/fringe/*.cpp        -> $(BUILD)/bin/fringe   (subcommands register themselves)
 #   host/app/fringed/*.cpp       -> $(BUILD)/bin/fringed
 #   tests/host/test_*.cpp        -> $(BUILD)/tests/host/test_*  (cmocka), run by `make test`

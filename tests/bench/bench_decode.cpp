@@ -16,7 +16,7 @@
 #include "core/timer.hpp"
 #include "decode/decoder.hpp"
 #include "geometry/triangulate.hpp"
-#include "ocl/ocl_decode.hpp"
+#include "decode/ocl_decode.hpp"
 #include "patterns/pattern_set.hpp"
 #include "render/renderer.hpp"
 

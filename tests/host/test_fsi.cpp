@@ -15,6 +15,7 @@
 #include <cmath>
 #include <complex>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -32,6 +33,7 @@ using namespace fringe;
 namespace fs = std::filesystem;
 
 namespace {
+std::string g_cache; // the private program cache of main()
 
 constexpr double kPi = 3.14159265358979323846;
 
@@ -420,13 +422,43 @@ void test_cli_end_to_end(void **) {
     fs::remove_all(dir);
 }
 
+// The FSI programs go through the process's OpenCL runtime, whose program binaries are cached on
+// disk: test_kernel_vs_reference, which ran before, left them in the private cache.
+void test_programs_cached(void **) {
+    size_t bins = 0;
+    std::error_code ec;
+    for (const auto &e : std::filesystem::directory_iterator(g_cache + "/fringe/ocl", ec))
+        bins += e.path().extension() == ".bin";
+    std::printf("%zu cached FSI program binaries\n", bins);
+    assert_true(bins >= 1);
+}
+
 } // namespace
 
 int main() {
+    // A private program cache (see test_programs_cached).
+    char tmpl[] = "/tmp/fringe-fsi-cache-XXXXXX";
+    const char *dir = mkdtemp(tmpl);
+    if (!dir) {
+        std::printf("mkdtemp failed\n");
+        return 1;
+    }
+    g_cache = dir;
+    const char *home = std::getenv("HOME");
+    if (home && !std::getenv("POCL_CACHE_DIR") && !std::getenv("XDG_CACHE_HOME"))
+        setenv("POCL_CACHE_DIR", (std::string(home) + "/.cache/pocl").c_str(), 1);
+    setenv("XDG_CACHE_HOME", dir, 1);
     const struct CMUnitTest tests[] = {
-        cmocka_unit_test(test_frequency_count),     cmocka_unit_test(test_round_trip_conventions),
-        cmocka_unit_test(test_kernel_vs_reference), cmocka_unit_test(test_bad_sets_and_manifests),
-        cmocka_unit_test(test_accumulator_errors),  cmocka_unit_test(test_cli_end_to_end),
+        cmocka_unit_test(test_frequency_count),
+        cmocka_unit_test(test_round_trip_conventions),
+        cmocka_unit_test(test_kernel_vs_reference),
+        cmocka_unit_test(test_programs_cached),
+        cmocka_unit_test(test_bad_sets_and_manifests),
+        cmocka_unit_test(test_accumulator_errors),
+        cmocka_unit_test(test_cli_end_to_end),
     };
-    return cmocka_run_group_tests_name("fsi", tests, nullptr, nullptr);
+    const int rc = cmocka_run_group_tests_name("fsi", tests, nullptr, nullptr);
+    std::error_code ec;
+    std::filesystem::remove_all(dir, ec);
+    return rc;
 }

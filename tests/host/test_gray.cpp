@@ -5,7 +5,7 @@
 #include "core/error.hpp"
 #include "decode/decoder.hpp"
 #include "decode/pipeline.hpp"
-#include "ocl/ocl_decode.hpp"
+#include "decode/ocl_decode.hpp"
 #include "ocl/runtime.hpp"
 #include "patterns/pattern_set.hpp"
 #include "render/renderer.hpp"

@@ -6,7 +6,7 @@
 #include "decode/decoder.hpp"
 #include "host/gray_sets.hpp"
 #include "io/frames.hpp"
-#include "ocl/ocl_decode.hpp"
+#include "decode/ocl_decode.hpp"
 #include "ocl/runtime.hpp"
 #include "patterns/pattern_set.hpp"
 
@@ -312,8 +312,9 @@ void program_binary_is_cached(void **) {
     std::error_code ec;
     for (const auto &e : std::filesystem::directory_iterator(g_cache + "/fringe/ocl", ec))
         bins += e.path().extension() == ".bin";
-    std::printf("program origin: %s, %zu cached binaries\n", rt->program_origin().c_str(), bins);
-    assert_true(rt->program_origin() == "built" || rt->program_origin() == "cache");
+    std::printf("program origin: %s, %zu cached binaries\n", ocl::program_origin(*rt).c_str(),
+                bins);
+    assert_true(ocl::program_origin(*rt) == "built" || ocl::program_origin(*rt) == "cache");
     assert_true(bins >= 1);
 }
 

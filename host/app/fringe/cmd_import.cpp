@@ -242,8 +242,8 @@ int import_slmaster(int argc, char **argv) {
     l.axis = vertical ? pat::Axis::X : pat::Axis::Y;
     l.period = period;
     l.steps = steps;
-    l.algorithm = fringe::decode::PhaseAlgorithm::NStep;
-    l.shifts = fringe::decode::algorithm_shifts(l.algorithm, steps);
+    l.algorithm = fringe::patterns::PhaseAlgorithm::NStep;
+    l.shifts = fringe::patterns::algorithm_shifts(l.algorithm, steps);
     l.first_frame = 0;
     s.levels.push_back(l);
     pat::GrayBlock g;

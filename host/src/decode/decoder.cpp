@@ -3,7 +3,7 @@
 
 #include "core/aligned.hpp"
 #include "core/error.hpp"
-#include "ocl/ocl_decode.hpp"
+#include "decode/ocl_decode.hpp"
 
 #include <opencv2/imgproc.hpp>
 
@@ -33,7 +33,7 @@ DecodeResult decode(const patterns::PatternSet &set, const io::FrameStack &frame
     std::string used = "cpu-ref";
     if (device != Device::CpuRef && set.method != Method::Ftp) {
         std::string why;
-        rt = ocl::Runtime::get(&why);
+        rt = ocl::decode_runtime(&why);
         if (!rt && device == Device::OpenCL)
             throw Error("--device opencl: " + why);
         if (rt)

@@ -1,13 +1,11 @@
-// The OpenCL half of the FSI decoder: a small runtime of its own (first GPU or CPU device of the
-// first platform that has one), one program per grid shape and coefficient type (built ahead by
-// prepare_opencl or on first use), and the chunked launch of fsi_transform_vec (power-of-two
-// grids) or fsi_transform with progress.
-#define CL_TARGET_OPENCL_VERSION 120
-#include <CL/cl.h>
-
+// The OpenCL half of the FSI decoder: on the process's ocl::Runtime (the decoder's context and
+// queue), one program per grid shape and coefficient type (built ahead by prepare_opencl or on
+// first use, and cached on disk like every program of the runtime), and the chunked launch of
+// fsi_transform_vec (power-of-two grids) or fsi_transform with progress.
 #include "core/error.hpp"
 #include "fsi/accumulator.hpp"
 #include "fsi/decode.hpp"
+#include "ocl/runtime.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -38,102 +36,11 @@ std::string twiddle_init(int n) {
     return r;
 }
 
-void check(cl_int err, const char *what) {
-    if (err != CL_SUCCESS)
-        throw Error(std::string("fsi OpenCL: ") + what + " failed (error " + std::to_string(err) +
-                    ")");
-}
+using ocl::Buffer;
+using ocl::Runtime;
 
-struct Runtime {
-    cl_device_id device = nullptr;
-    cl_context ctx = nullptr;
-    cl_command_queue queue = nullptr;
-    std::string name, why;
-    std::map<std::string, cl_program> programs;
-    std::mutex mu;
-
-    bool init() {
-        cl_uint np = 0;
-        if (clGetPlatformIDs(0, nullptr, &np) != CL_SUCCESS || np == 0) {
-            why = "no OpenCL platform";
-            return false;
-        }
-        std::vector<cl_platform_id> plats(np);
-        clGetPlatformIDs(np, plats.data(), nullptr);
-        const cl_device_type types[2] = {CL_DEVICE_TYPE_GPU, CL_DEVICE_TYPE_ALL};
-        for (cl_device_type type : types) {
-            for (cl_platform_id p : plats) {
-                cl_uint nd = 0;
-                if (clGetDeviceIDs(p, type, 1, &device, &nd) == CL_SUCCESS && nd > 0)
-                    goto found;
-            }
-        }
-        why = "no OpenCL device";
-        return false;
-    found:
-        cl_int err;
-        ctx = clCreateContext(nullptr, 1, &device, nullptr, nullptr, &err);
-        if (err != CL_SUCCESS) {
-            why = "clCreateContext failed (" + std::to_string(err) + ")";
-            return false;
-        }
-        queue = clCreateCommandQueue(ctx, device, 0, &err);
-        if (err != CL_SUCCESS) {
-            why = "clCreateCommandQueue failed (" + std::to_string(err) + ")";
-            return false;
-        }
-        char buf[256] = {0};
-        clGetDeviceInfo(device, CL_DEVICE_NAME, sizeof buf - 1, buf, nullptr);
-        name = buf;
-        return true;
-    }
-
-    cl_program program(const std::string &opts) {
-        std::lock_guard<std::mutex> lock(mu);
-        auto it = programs.find(opts);
-        if (it != programs.end())
-            return it->second;
-        cl_int err;
-        const char *srcp = fringe_cl_fsi;
-        cl_program p = clCreateProgramWithSource(ctx, 1, &srcp, nullptr, &err);
-        check(err, "clCreateProgramWithSource");
-        err = clBuildProgram(p, 1, &device, opts.c_str(), nullptr, nullptr);
-        if (err != CL_SUCCESS) {
-            size_t n = 0;
-            clGetProgramBuildInfo(p, device, CL_PROGRAM_BUILD_LOG, 0, nullptr, &n);
-            std::string log(n, '\0');
-            clGetProgramBuildInfo(p, device, CL_PROGRAM_BUILD_LOG, n, log.data(), nullptr);
-            clReleaseProgram(p);
-            throw Error("fsi OpenCL: kernel build failed: " + log.substr(0, 400));
-        }
-        programs[opts] = p;
-        return p;
-    }
-};
-
-Runtime *runtime(std::string *why) {
-    static std::once_flag once;
-    static std::unique_ptr<Runtime> rt;
-    static bool ok = false;
-    std::call_once(once, [] {
-        rt = std::make_unique<Runtime>();
-        ok = rt->init();
-    });
-    if (!ok) {
-        if (why)
-            *why = rt->why;
-        return nullptr;
-    }
-    return rt.get();
-}
-
-struct Mem {
-    cl_mem m = nullptr;
-    ~Mem() {
-        if (m)
-            clReleaseMemObject(m);
-    }
-};
+// A kernel object of this call's own (the program is the runtime's, shared): transform_opencl may
+// run on several threads.
 struct Kern {
     cl_kernel k = nullptr;
     ~Kern() {
@@ -142,14 +49,6 @@ struct Kern {
     }
 };
 
-cl_mem buffer(cl_context ctx, size_t bytes, const void *host, bool read_only) {
-    cl_int err;
-    cl_mem m = clCreateBuffer(
-        ctx, (read_only ? CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR : CL_MEM_WRITE_ONLY), bytes,
-        read_only ? const_cast<void *>(host) : nullptr, &err);
-    check(err, "clCreateBuffer");
-    return m;
-}
 std::string build_options(const FsiSet &s, int bits) {
     return "-cl-fast-relaxed-math -DGW=" + std::to_string(s.grid_w) +
            " -DGH=" + std::to_string(s.grid_h) + " -DCOEF_T=" + (bits == 8 ? "short" : "int") +
@@ -158,27 +57,22 @@ std::string build_options(const FsiSet &s, int bits) {
            " -DTWY_INIT=" + twiddle_init(s.grid_h);
 }
 
-// Input buffer over host memory that outlives it (read only, no copy).
-cl_mem host_buffer(cl_context ctx, size_t bytes, const void *host) {
-    cl_int err;
-    cl_mem m = clCreateBuffer(ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes,
-                              const_cast<void *>(host), &err);
-    check(err, "clCreateBuffer");
-    return m;
+cl_program fsi_program(Runtime &rt, const FsiSet &s, int bits) {
+    return rt.program("fsi", fringe_cl_fsi, build_options(s, bits));
 }
 } // namespace
 
 void prepare_opencl(const FsiSet &s, int bits) {
-    Runtime *rt = runtime(nullptr);
+    Runtime *rt = Runtime::get();
     if (rt && s.planes() <= kMaxKernelCells)
-        rt->program(build_options(s, bits));
+        fsi_program(*rt, s, bits);
 }
 
 bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &geo,
                       const FsiParams &prm, std::vector<Spot> &spots, std::string *device,
                       const Progress &progress) {
     std::string why;
-    Runtime *rt = runtime(&why);
+    Runtime *rt = Runtime::get(&why);
     if (!rt) {
         if (device)
             *device = why;
@@ -192,8 +86,7 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     }
     const int npix = static_cast<int>(sp.pixels());
     const bool local = s.method == Method::Local;
-    const std::string opts = build_options(s, sp.bits);
-    cl_program prog = rt->program(opts);
+    cl_program prog = fsi_program(*rt, s, sp.bits);
     // Power-of-two grids: kLanes pixels per work-item in vector lanes; otherwise one pixel each.
     const auto pow2 = [](int n) { return n >= 2 && (n & (n - 1)) == 0; };
     const bool vec = pow2(s.grid_w) && pow2(s.grid_h);
@@ -201,7 +94,7 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     Kern k;
     cl_int err;
     k.k = clCreateKernel(prog, vec ? "fsi_transform_vec" : "fsi_transform", &err);
-    check(err, "clCreateKernel");
+    ocl::check(err, "clCreateKernel");
 
     // Source table of the Hermitian half: which plane holds Re/Im of H(kx, ky), and the sign of Im.
     const int half = s.grid_h / 2 + 1;
@@ -217,29 +110,23 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     }
     std::vector<cl_float2> dummy(1, cl_float2{{0, 0}});
 
-    Mem coef, srcb, lineb, coarseb, cellsb, outb;
+    Buffer coef, srcb, lineb, coarseb, cellsb, outb;
     {
         // The coefficients are the bulk of the memory: use them in place, no device copy.
         const void *host = sp.bits == 8 ? static_cast<const void *>(sp.c16.data())
                                         : static_cast<const void *>(sp.c32.data());
         const size_t bytes = sp.bits == 8 ? sp.c16.size() * 2 : sp.c32.size() * 4;
-        coef.m = clCreateBuffer(rt->ctx, CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes,
-                                const_cast<void *>(host), &err);
-        check(err, "clCreateBuffer");
+        ocl::wrap_input(*rt, coef, host, bytes, "clCreateBuffer");
     }
-    srcb.m = buffer(rt->ctx, src.size() * sizeof(cl_int4), src.data(), true);
+    ocl::copy_input(*rt, srcb, src.data(), src.size() * sizeof(cl_int4), "clCreateBuffer");
     // Per-pixel inputs and the output in place in host memory (no copies).
     const cv::Mat line = geo.line.isContinuous() ? geo.line : geo.line.clone();
-    lineb.m = host_buffer(rt->ctx, line.total() * sizeof(cl_float4), line.data);
+    ocl::wrap_input(*rt, lineb, line.data, line.total() * sizeof(cl_float4), "clCreateBuffer");
     const cv::Mat &g2 = local ? geo.coarse : geo.cells;
     const cv::Mat c2 = g2.isContinuous() ? g2 : g2.clone();
-    if (local) {
-        coarseb.m = host_buffer(rt->ctx, c2.total() * sizeof(cl_float2), c2.data);
-        cellsb.m = buffer(rt->ctx, sizeof(cl_float2), dummy.data(), true);
-    } else {
-        coarseb.m = buffer(rt->ctx, sizeof(cl_float2), dummy.data(), true);
-        cellsb.m = host_buffer(rt->ctx, c2.total() * sizeof(cl_float2), c2.data);
-    }
+    Buffer &used = local ? coarseb : cellsb, &unused = local ? cellsb : coarseb;
+    ocl::wrap_input(*rt, used, c2.data, c2.total() * sizeof(cl_float2), "clCreateBuffer");
+    ocl::copy_input(*rt, unused, dummy.data(), sizeof(cl_float2), "clCreateBuffer");
     // Zero-filled here: first touches of fresh pages inside the kernel measured slower.
     const size_t nout = static_cast<size_t>(npix);
     std::vector<cl_float8> outv;
@@ -247,9 +134,8 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     advise_huge_pages(outv.data(), nout * sizeof(cl_float8));
     outv.resize(nout);
     cl_float8 *const out = outv.data();
-    outb.m = clCreateBuffer(rt->ctx, CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR,
-                            nout * sizeof(cl_float8), out, &err);
-    check(err, "clCreateBuffer");
+    ocl::wrap_host(*rt, outb, out, nout * sizeof(cl_float8), ocl::Access::WriteOnly,
+                   "clCreateBuffer");
 
     const cl_float4 gp = {
         {float(s.region.x), float(s.region.y), float(s.block), 0.5f * float(s.block - 1)}};
@@ -259,21 +145,21 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     const cl_int est = static_cast<cl_int>(prm.estimator);
     const cl_int np = npix;
     int a = 0;
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &coef.m), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_int), &np), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &srcb.m), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &lineb.m), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &coarseb.m), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &cellsb.m), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_float4), &gp), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_int), &rcw), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_int), &rch), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_float), &band), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_int), &win), "clSetKernelArg");
-    check(clSetKernelArg(k.k, a++, sizeof(cl_int), &est), "clSetKernelArg");
+    ocl::set_arg_mem(k.k, a++, coef);
+    ocl::set_arg(k.k, a++, np);
+    ocl::set_arg_mem(k.k, a++, srcb);
+    ocl::set_arg_mem(k.k, a++, lineb);
+    ocl::set_arg_mem(k.k, a++, coarseb);
+    ocl::set_arg_mem(k.k, a++, cellsb);
+    ocl::set_arg(k.k, a++, gp);
+    ocl::set_arg(k.k, a++, rcw);
+    ocl::set_arg(k.k, a++, rch);
+    ocl::set_arg(k.k, a++, band);
+    ocl::set_arg(k.k, a++, win);
+    ocl::set_arg(k.k, a++, est);
     const int first_arg = a++;
     a++; // end
-    check(clSetKernelArg(k.k, a++, sizeof(cl_mem), &outb.m), "clSetKernelArg");
+    ocl::set_arg_mem(k.k, a++, outb);
 
     const int chunks = 16;
     // Chunks of whole vector groups (aligned loads).
@@ -281,29 +167,30 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
     const int per = ((npix + chunks - 1) / chunks + align - 1) / align * align;
     for (int first = 0; first < npix; first += per) {
         const cl_int f = first;
-        check(clSetKernelArg(k.k, first_arg, sizeof(cl_int), &f), "clSetKernelArg");
+        ocl::set_arg(k.k, first_arg, f);
         // A small work-group keeps the per-item private arrays (a few KiB each) within the
         // CPU device's stack; the global size is rounded up and the kernel skips the tail.
         const size_t n = static_cast<size_t>(std::min(per, npix - first));
         const size_t items = (n + lanes - 1) / lanes;
         const size_t lsz = kWorkGroup, gsz = (items + lsz - 1) / lsz * lsz;
         const cl_int e = first + static_cast<cl_int>(n);
-        check(clSetKernelArg(k.k, first_arg + 1, sizeof(cl_int), &e), "clSetKernelArg");
-        check(clEnqueueNDRangeKernel(rt->queue, k.k, 1, nullptr, &gsz, &lsz, 0, nullptr, nullptr),
-              "clEnqueueNDRangeKernel");
-        check(clFinish(rt->queue), "clFinish");
+        ocl::set_arg(k.k, first_arg + 1, e);
+        ocl::check(
+            clEnqueueNDRangeKernel(rt->queue(), k.k, 1, nullptr, &gsz, &lsz, 0, nullptr, nullptr),
+            "clEnqueueNDRangeKernel");
+        ocl::check(clFinish(rt->queue()), "clFinish");
         if (progress)
             progress("transform", first + static_cast<long>(n), npix);
     }
     // Mapping makes the kernel's writes visible in `out` (in place on a CPU device).
-    void *mapped = clEnqueueMapBuffer(rt->queue, outb.m, CL_TRUE, CL_MAP_READ, 0,
+    void *mapped = clEnqueueMapBuffer(rt->queue(), outb.mem, CL_TRUE, CL_MAP_READ, 0,
                                       nout * sizeof(cl_float8), 0, nullptr, nullptr, &err);
-    check(err, "clEnqueueMapBuffer");
+    ocl::check(err, "clEnqueueMapBuffer");
     if (mapped != out)
         std::copy_n(static_cast<const cl_float8 *>(mapped), nout, out);
-    check(clEnqueueUnmapMemObject(rt->queue, outb.m, mapped, 0, nullptr, nullptr),
-          "clEnqueueUnmapMemObject");
-    check(clFinish(rt->queue), "clFinish");
+    ocl::check(clEnqueueUnmapMemObject(rt->queue(), outb.mem, mapped, 0, nullptr, nullptr),
+               "clEnqueueUnmapMemObject");
+    ocl::check(clFinish(rt->queue()), "clFinish");
     spots.clear();
     spots.shrink_to_fit();
     spots.reserve(nout);
@@ -321,7 +208,7 @@ bool transform_opencl(const FsiSet &s, const Spectra &sp, const PixelGeometry &g
         p.total = o.s[5];
     }
     if (device)
-        *device = "opencl: " + rt->name;
+        *device = "opencl: " + rt->device_name();
     return true;
 }
 

@@ -1,4 +1,4 @@
-// OpenCL platform selection, program build and binary cache.
+// OpenCL platform selection, program builds and their binary cache.
 #include "ocl/runtime.hpp"
 
 #include "core/error.hpp"
@@ -14,8 +14,6 @@
 #include <sstream>
 #include <unistd.h>
 #include <vector>
-
-extern const char fringe_cl_decode[];
 
 namespace fringe::ocl {
 
@@ -62,7 +60,6 @@ std::filesystem::path cache_dir() {
         return std::filesystem::path(home) / ".cache" / "fringe" / "ocl";
     return {};
 }
-const char *kBuildOptions = "-cl-fast-relaxed-math -cl-mad-enable";
 } // namespace
 
 Runtime *Runtime::get(std::string *why) {
@@ -117,15 +114,12 @@ bool Runtime::init(std::string *why) {
     check(err, "clCreateContext");
     queue_ = clCreateCommandQueue(ctx_, device_, 0, &err);
     check(err, "clCreateCommandQueue");
-
-    program_ = build("", &origin_);
     return true;
 }
 
-cl_program Runtime::build(const std::string &defines, std::string *origin) {
+cl_program Runtime::build(const char *name, const std::string &src, const std::string &options,
+                          std::string *origin) {
     cl_int err = CL_SUCCESS;
-    const std::string src = fringe_cl_decode;
-    const std::string options = std::string(kBuildOptions) + (defines.empty() ? "" : " ") + defines;
     const std::string key_text =
         src + "|" + options + "|" + platform_info(platform_, CL_PLATFORM_NAME) + "|" +
         platform_info(platform_, CL_PLATFORM_VERSION) + "|" + device_name_ + "|" +
@@ -169,7 +163,7 @@ cl_program Runtime::build(const std::string &defines, std::string *origin) {
             std::string log(n, '\0');
             clGetProgramBuildInfo(program, device_, CL_PROGRAM_BUILD_LOG, n, log.data(), nullptr);
             clReleaseProgram(program);
-            throw Error("OpenCL: building the decode kernels failed: " + log);
+            throw Error(std::string("OpenCL: building the ") + name + " kernels failed: " + log);
         }
         *origin = "built";
         size_t bsize = 0;
@@ -199,43 +193,58 @@ cl_program Runtime::build(const std::string &defines, std::string *origin) {
     return program;
 }
 
-cl_kernel Runtime::specialized_kernel(const std::string &defines, const char *name) {
+cl_program Runtime::program(const char *name, const char *source, const std::string &options,
+                            std::string *origin) {
     std::lock_guard<std::mutex> lock(mutex_);
-    const std::string key = defines + "#" + name;
-    for (const auto &k : special_)
-        if (k.name == key)
+    for (const auto &p : programs_)
+        if (p.source == source && p.options == options) {
+            if (origin)
+                *origin = p.origin;
+            return p.program;
+        }
+    std::string how;
+    cl_program prog = build(name, source, options, &how);
+    programs_.push_back({source, options, how, prog});
+    if (origin)
+        *origin = how;
+    return prog;
+}
+
+cl_kernel Runtime::kernel(const char *name, const char *source, const std::string &options,
+                          const char *kernel) {
+    cl_program prog = program(name, source, options);
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const auto &k : kernels_)
+        if (k.program == prog && k.name == kernel)
             return k.k;
-    std::string origin;
-    cl_program prog = build(defines, &origin);
     cl_int err = CL_SUCCESS;
-    cl_kernel k = clCreateKernel(prog, name, &err);
-    check(err, name);
-    special_.push_back({key, k});
-    special_programs_.push_back(prog);
+    cl_kernel k = clCreateKernel(prog, kernel, &err);
+    check(err, kernel);
+    kernels_.push_back({prog, kernel, k});
     return k;
 }
 
-cl_kernel Runtime::kernel(const char *name) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    for (const auto &k : kernels_)
-        if (k.name == name)
-            return k.k;
+void wrap_host(Runtime &rt, Buffer &b, void *host, size_t bytes, Access access, const char *what) {
+    const cl_mem_flags flags = access == Access::ReadOnly    ? CL_MEM_READ_ONLY
+                               : access == Access::WriteOnly ? CL_MEM_WRITE_ONLY
+                                                             : CL_MEM_READ_WRITE;
     cl_int err = CL_SUCCESS;
-    cl_kernel k = clCreateKernel(program_, name, &err);
-    check(err, name);
-    kernels_.push_back({name, k});
-    return k;
+    b.mem = clCreateBuffer(rt.context(), flags | CL_MEM_USE_HOST_PTR, bytes, host, &err);
+    check(err, what);
+}
+
+void copy_input(Runtime &rt, Buffer &b, const void *host, size_t bytes, const char *what) {
+    cl_int err = CL_SUCCESS;
+    b.mem = clCreateBuffer(rt.context(), CL_MEM_READ_ONLY | CL_MEM_COPY_HOST_PTR, bytes,
+                           const_cast<void *>(host), &err);
+    check(err, what);
 }
 
 Runtime::~Runtime() {
     for (auto &k : kernels_)
         clReleaseKernel(k.k);
-    for (auto &k : special_)
-        clReleaseKernel(k.k);
-    for (auto p : special_programs_)
-        clReleaseProgram(p);
-    if (program_)
-        clReleaseProgram(program_);
+    for (auto &p : programs_)
+        clReleaseProgram(p.program);
     if (queue_)
         clReleaseCommandQueue(queue_);
     if (ctx_)

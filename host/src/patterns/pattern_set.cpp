@@ -63,9 +63,9 @@ PhaseLevel make_level(Axis axis, double period, int steps, const std::string &al
     l.axis = axis;
     l.period = period;
     l.steps = steps;
-    l.algorithm = decode::parse_algorithm(alg, "--algorithm");
-    decode::check_algorithm_steps(l.algorithm, steps, "--steps");
-    l.shifts = decode::algorithm_shifts(l.algorithm, steps);
+    l.algorithm = parse_algorithm(alg, "--algorithm");
+    check_algorithm_steps(l.algorithm, steps, "--steps");
+    l.shifts = algorithm_shifts(l.algorithm, steps);
     l.first_frame = first;
     return l;
 }
@@ -419,7 +419,7 @@ std::string manifest_json(const PatternSet &s) {
             lv.push_back({{"axis", axis_name(l.axis)},
                           {"period", l.period},
                           {"steps", l.steps},
-                          {"algorithm", decode::algorithm_name(l.algorithm)},
+                          {"algorithm", algorithm_name(l.algorithm)},
                           {"shifts", l.shifts},
                           {"first_frame", l.first_frame}});
         j["levels"] = lv;
@@ -627,17 +627,17 @@ PatternSet parse_manifest(const std::string &text, const std::string &where) {
             l.axis = get_axis(lv[i], w);
             l.period = get_num(lv[i], "period", w, 2.0, 1e6);
             l.steps = get_int(lv[i], "steps", w, 3, 64);
-            l.algorithm = decode::parse_algorithm(get_str(lv[i], "algorithm", w), w);
-            decode::check_algorithm_steps(l.algorithm, l.steps, w);
+            l.algorithm = parse_algorithm(get_str(lv[i], "algorithm", w), w);
+            check_algorithm_steps(l.algorithm, l.steps, w);
             const json &sh = field(lv[i], "shifts", w);
             if (!sh.is_array() || static_cast<int>(sh.size()) != l.steps)
                 throw Error(w + ": field \"shifts\" must list " + std::to_string(l.steps) +
                             " numbers");
-            const auto nominal = decode::algorithm_shifts(l.algorithm, l.steps);
+            const auto nominal = algorithm_shifts(l.algorithm, l.steps);
             for (size_t k = 0; k < sh.size(); ++k) {
                 if (!sh[k].is_number() || std::fabs(sh[k].get<double>() - nominal[k]) > 1e-6)
                     throw Error(w + ": shift " + std::to_string(k) + " does not match algorithm " +
-                                decode::algorithm_name(l.algorithm));
+                                algorithm_name(l.algorithm));
                 l.shifts.push_back(sh[k].get<double>());
             }
             l.first_frame = get_int(lv[i], "first_frame", w, 0, 100000);

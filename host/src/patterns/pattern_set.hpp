@@ -2,7 +2,7 @@
 // (the manifest.json of DESIGN.md). The decoder never guesses: every parameter is in the manifest.
 #pragma once
 
-#include "decode/phase.hpp"
+#include "patterns/phase_algorithm.hpp"
 
 #include <opencv2/core.hpp>
 
@@ -23,7 +23,7 @@ struct PhaseLevel {
     Axis axis = Axis::X;
     double period = 16; // projector pixels (need not be an integer)
     int steps = 4;
-    decode::PhaseAlgorithm algorithm = decode::PhaseAlgorithm::NStep;
+    PhaseAlgorithm algorithm = PhaseAlgorithm::NStep;
     std::vector<double> shifts; // radians, algorithm_shifts(algorithm, steps)
     int first_frame = 0;
 };

@@ -1,6 +1,6 @@
 // Host side of the decode kernels: buffers over the packed frame stack and the output images
 // (zero-copy where the device shares host memory), argument tables, launch, read back.
-#include "ocl/ocl_decode.hpp"
+#include "decode/ocl_decode.hpp"
 
 #include "core/aligned.hpp"
 #include "core/error.hpp"
@@ -14,6 +14,8 @@
 
 #include <sys/mman.h>
 
+extern const char fringe_cl_decode[];
+
 namespace fringe::ocl {
 
 using patterns::Axis;
@@ -22,22 +24,8 @@ using patterns::PhaseLevel;
 
 namespace {
 
-struct Buffer {
-    cl_mem mem = nullptr;
-    Buffer() = default;
-    Buffer(const Buffer &) = delete;
-    Buffer &operator=(const Buffer &) = delete;
-    ~Buffer() {
-        if (mem)
-            clReleaseMemObject(mem);
-    }
-};
-
 void make_input(Runtime &rt, Buffer &b, const void *data, size_t bytes) {
-    cl_int err = CL_SUCCESS;
-    b.mem = clCreateBuffer(rt.context(), CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes,
-                           const_cast<void *>(data), &err);
-    check(err, "clCreateBuffer(input)");
+    wrap_input(rt, b, data, bytes, "clCreateBuffer(input)");
 }
 // Fresh output images are first touched by the kernel: one page fault per 4 KiB page costs
 // more than the decoding (a 1920x1200 float image is 2250 pages). Transparent huge pages, where
@@ -54,10 +42,7 @@ void advise_huge_pages(cv::Mat &m) {
 void make_output(Runtime &rt, Buffer &b, cv::Mat &m) {
     CV_Assert(m.isContinuous());
     advise_huge_pages(m);
-    cl_int err = CL_SUCCESS;
-    b.mem = clCreateBuffer(rt.context(), CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR,
-                           m.total() * m.elemSize(), m.data, &err);
-    check(err, "clCreateBuffer(output)");
+    wrap_host(rt, b, m.data, m.total() * m.elemSize(), Access::WriteOnly, "clCreateBuffer(output)");
 }
 // Makes the device's writes visible in the host memory behind the buffer.
 void sync_output(Runtime &rt, Buffer &b, cv::Mat &m) {
@@ -132,10 +117,18 @@ std::vector<const PhaseLevel *> axis_levels(const PatternSet &set, Axis axis) {
 }
 
 template <typename T> void arg(cl_kernel k, cl_uint i, const T &v) {
-    check(clSetKernelArg(k, i, sizeof(T), &v), "clSetKernelArg");
+    set_arg(k, i, v);
 }
 void arg_mem(cl_kernel k, cl_uint i, const Buffer &b) {
-    check(clSetKernelArg(k, i, sizeof(cl_mem), b.mem ? &b.mem : nullptr), "clSetKernelArg");
+    set_arg_mem(k, i, b);
+}
+
+// The decode program: every kernel of decode.cl, and the specialisations of psp_fixed16 (the
+// same source with the layout's -D definitions).
+const char *kBuildOptions = "-cl-fast-relaxed-math -cl-mad-enable";
+cl_kernel decode_kernel(Runtime &rt, const char *name, const std::string &defines = "") {
+    return rt.kernel("decode", fringe_cl_decode,
+                     std::string(kBuildOptions) + (defines.empty() ? "" : " ") + defines, name);
 }
 void launch(Runtime &rt, cl_kernel k, int npix) {
     const size_t local = 64;
@@ -298,7 +291,7 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
         all_linear &= decode::algorithm_is_linear(l->algorithm);
     j.fixed = all_linear && specialise;
     if (!j.fixed) {
-        j.k = rt.kernel("psp_decode");
+        j.k = decode_kernel(rt, "psp_decode");
         return;
     }
     // The layout as build-time constants: one program per layout, cached.
@@ -342,7 +335,7 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
             j.ratio2[i] = static_cast<float>(double(ratio_min[i]) * ratio_min[i] * k * k);
     }
     make_input(rt, j.bratio2, j.ratio2.data(), j.ratio2.size() * sizeof(float));
-    j.k = rt.specialized_kernel(d.str(), "psp_fixed16");
+    j.k = decode_kernel(rt, "psp_fixed16", d.str());
 }
 
 PspJob::~PspJob() = default;
@@ -419,7 +412,7 @@ void heterodyne(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSt
     make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
     PhaseOutputs o;
     alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, true, o);
-    cl_kernel k = rt.kernel("heterodyne_decode");
+    cl_kernel k = decode_kernel(rt, "heterodyne_decode");
     arg_mem(k, 0, fb.buf);
     arg(k, 1, static_cast<cl_int>(fb.is16));
     arg(k, 2, static_cast<cl_int>(fb.npix));
@@ -479,7 +472,7 @@ static void gray_on(Runtime &rt, const PatternSet &set, const patterns::GrayBloc
     }
     make_output(rt, bcode, code);
     make_output(rt, breason, reason);
-    cl_kernel k = rt.kernel("gray_decode");
+    cl_kernel k = decode_kernel(rt, "gray_decode");
     arg_mem(k, 0, fb.buf);
     arg(k, 1, static_cast<cl_int>(fb.is16));
     arg(k, 2, static_cast<cl_int>(fb.npix));
@@ -533,7 +526,7 @@ void gray_psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStac
     make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
     PhaseOutputs o;
     alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, true, o);
-    cl_kernel k = rt.kernel("gray_psp_decode");
+    cl_kernel k = decode_kernel(rt, "gray_psp_decode");
     arg_mem(k, 0, fb.buf);
     arg(k, 1, static_cast<cl_int>(fb.is16));
     arg(k, 2, static_cast<cl_int>(fb.npix));
@@ -564,17 +557,15 @@ void mixed_pixels(Runtime &rt, const cv::Mat &modulation, const cv::Mat &mean, f
     make_input(rt, bmod, modulation.data, modulation.total() * sizeof(float));
     make_input(rt, bmean, mean.data, mean.total() * sizeof(float));
     auto in_out = [&](Buffer &b, cv::Mat &m) {
-        cl_int err = CL_SUCCESS;
-        b.mem = clCreateBuffer(rt.context(), CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR,
-                               m.total() * m.elemSize(), m.data, &err);
-        check(err, "clCreateBuffer(in/out)");
+        wrap_host(rt, b, m.data, m.total() * m.elemSize(), Access::ReadWrite,
+                  "clCreateBuffer(in/out)");
     };
     in_out(breason, reason);
     if (!proj_x.empty())
         in_out(bx, proj_x);
     if (!proj_y.empty())
         in_out(by, proj_y);
-    cl_kernel k = rt.kernel("mixed_pixels");
+    cl_kernel k = decode_kernel(rt, "mixed_pixels");
     arg_mem(k, 0, bmod);
     arg_mem(k, 1, bmean);
     arg_mem(k, 2, breason);
@@ -594,6 +585,28 @@ void mixed_pixels(Runtime &rt, const cv::Mat &modulation, const cv::Mat &mean, f
     sync_output(rt, bx, proj_x);
     sync_output(rt, by, proj_y);
     check(clFinish(rt.queue()), "clFinish");
+}
+
+Runtime *decode_runtime(std::string *why) {
+    std::string reason;
+    Runtime *rt = Runtime::get(&reason);
+    if (rt) {
+        try {
+            program_origin(*rt);
+        } catch (const std::exception &e) {
+            reason = e.what();
+            rt = nullptr;
+        }
+    }
+    if (!rt && why)
+        *why = reason;
+    return rt;
+}
+
+std::string program_origin(Runtime &rt) {
+    std::string origin;
+    rt.program("decode", fringe_cl_decode, kBuildOptions, &origin);
+    return origin;
 }
 
 } // namespace fringe::ocl

@@ -1,6 +1,7 @@
 // The decode stages on an OpenCL device: same inputs, outputs and reasons as the C++ references
 // of decode/decoder.hpp (psp_reference, heterodyne_reference, gray_reference,
-// gray_psp_reference). Throws fringe::Error on an OpenCL failure.
+// gray_psp_reference). The kernels are decode/decode.cl, built by the process's ocl::Runtime.
+// Throws fringe::Error on an OpenCL failure.
 #pragma once
 
 #include "decode/decoder.hpp"
@@ -49,5 +50,11 @@ void gray_psp(Runtime &rt, const patterns::PatternSet &set, patterns::Axis axis,
 // images; empty coordinate images are left alone).
 void mixed_pixels(Runtime &rt, const cv::Mat &modulation, const cv::Mat &mean, float ratio,
                   float a_floor, cv::Mat &reason, cv::Mat &proj_x, cv::Mat &proj_y);
+
+// The process's runtime with the decode program built, or nullptr when there is no usable
+// OpenCL device or the program does not build there (then `why` receives the reason).
+Runtime *decode_runtime(std::string *why = nullptr);
+// "built" or "cache": how the runtime got the decode program (building it now if needed).
+std::string program_origin(Runtime &rt);
 
 } // namespace fringe::ocl
