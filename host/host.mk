@@ -2,6 +2,7 @@
 # Conventions (no edits needed when adding files):
 #   host/src/<module>/*.cpp      -> $(BUILD)/lib/libfringe_host.a
 #   host/src/<module>/*.cl       -> embedded: `extern const char fringe_cl_<file>[];`, built by ocl::Runtime
+#                                   (its `#include "module/x.h"` lines inlined: tools/embed-cl.sh)
 #   host/app/fringe/*.cpp        -> $(BUILD)/bin/fringe   (subcommands register themselves)
 #   host/app/fringed/*.cpp       -> $(BUILD)/bin/fringed
 #   tests/host/test_*.cpp        -> $(BUILD)/tests/host/test_*  (cmocka), run by `make test`
@@ -42,7 +43,8 @@ $(BUILD)/obj/host/%.o: host/src/%.cpp
 	@mkdir -p $(@D)
 	$(CXX) $(HOST_CXXFLAGS) -c $< -o $@
 # OpenCL C sources become a char array named after the file: foo_bar.cl -> fringe_cl_foo_bar
-$(BUILD)/gen/cl/%.cl.cpp: host/src/%.cl tools/embed-cl.sh
+HOST_CL_HEADERS := $(wildcard host/src/*/*.h)
+$(BUILD)/gen/cl/%.cl.cpp: host/src/%.cl tools/embed-cl.sh $(HOST_CL_HEADERS)
 	@mkdir -p $(@D)
 	tools/embed-cl.sh $< $@
 $(BUILD)/obj/host/cl/%.cl.o: $(BUILD)/gen/cl/%.cl.cpp

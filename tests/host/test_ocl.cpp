@@ -3,6 +3,7 @@
 // both accept a pixel, and the same accept/reject decision on all but 0.2% of the pixels (those
 // sitting on a threshold). Also: the program binary cache.
 #include "core/error.hpp"
+#include "decode/decode_shared.h"
 #include "decode/decoder.hpp"
 #include "host/gray_sets.hpp"
 #include "io/frames.hpp"
@@ -13,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -304,6 +306,42 @@ void gray_without_inverse_kernels_match_reference(void **) {
     }
 }
 
+// A level whose algorithm id no kernel evaluates is refused before a launch, with the id in the
+// message, by every kernel that reads levels (never decoded with another algorithm's formula).
+void unsupported_algorithm_is_refused(void **) {
+    ocl::Runtime *rt = runtime();
+    if (!rt)
+        skip();
+    auto refused = [&](const char *what, auto &&call) {
+        try {
+            call();
+        } catch (const Error &e) {
+            std::printf("%s: %s\n", what, e.what());
+            assert_non_null(std::strstr(e.what(), "phase algorithm id 9"));
+            return;
+        }
+        fail_msg("%s: an unsupported phase algorithm was decoded", what);
+    };
+    const auto unknown = static_cast<patterns::PhaseAlgorithm>(DC_ALG_COUNT);
+    Fixture f = load("psp");
+    f.set.levels.back().algorithm = unknown;
+    const std::vector<float> ratio(f.set.levels.size(), 0.0f);
+    cv::Mat c, m, ph, a, r, code;
+    refused("psp (generic)", [&] {
+        ocl::psp(*rt, f.set, Axis::X, f.frames, {}, ratio, c, m, ph, a, r, true, false);
+    });
+    refused("psp (specialised)",
+            [&] { ocl::psp(*rt, f.set, Axis::X, f.frames, {}, ratio, c, m, ph, a, r); });
+    Fixture h = load("heterodyne");
+    h.set.levels[1].algorithm = unknown;
+    refused("heterodyne",
+            [&] { ocl::heterodyne(*rt, h.set, Axis::X, h.frames, {}, c, m, ph, a, r); });
+    Fixture g = load("gray-psp");
+    for (auto &l : g.set.levels)
+        l.algorithm = unknown;
+    refused("gray-psp", [&] { ocl::gray_psp(*rt, g.set, Axis::X, g.frames, {}, c, m, ph, a, r); });
+}
+
 void program_binary_is_cached(void **) {
     ocl::Runtime *rt = runtime();
     if (!rt)
@@ -339,6 +377,7 @@ int main() {
         cmocka_unit_test(heterodyne_kernel_matches_reference),
         cmocka_unit_test(gray_kernels_match_reference),
         cmocka_unit_test(gray_without_inverse_kernels_match_reference),
+        cmocka_unit_test(unsupported_algorithm_is_refused),
         cmocka_unit_test(program_binary_is_cached),
     };
     const int rc = cmocka_run_group_tests_name("ocl", tests, nullptr, nullptr);

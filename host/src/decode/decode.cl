@@ -1,24 +1,23 @@
 // Per-pixel decoding kernels. Each mirrors a C++ reference in host/src/decode/decode_ref.cpp
-// (same float arithmetic and order); tests/host/test_ocl.cpp bounds their difference.
+// (same float arithmetic and order); tests/host/test_ocl.cpp bounds their difference. What the
+// two share (reason codes, algorithm ids, the level table and parameter block, the per-pixel
+// decisions) is decode_shared.h, inlined here by tools/embed-cl.sh.
 //
 // Frames: one contiguous stack, frame f of pixel i at f * npix + i, 8-bit (is16 = 0) or 16-bit.
-// Level table (int4 per level): first frame, steps, linear (1) or Carre (0), coefficient offset;
-// period per level in `periods`; coefficients s[], c[], a[] of each step, packed as 3 floats.
+// Levels: dc_level per level (first frame, steps, algorithm id, coefficient offset, period);
+// coefficients s[], c[], a[] of each step of a linear level, packed as 3 floats.
+
+#include "decode/decode_shared.h"
 
 #define TWO_PI 6.28318530717958647692f
-
-enum {
-    R_VALID = 0,
-    R_SHADOW = 1,
-    R_LOWMOD = 2,
-    R_SATURATED = 3,
-    R_UNWRAP = 4,
-    R_AMBIGUOUS = 5,
-    R_OUTSIDE = 6,
-    R_MIXED = 10,
-    R_RAYGAP = 11,  // set on the host (pipeline), listed for completeness
-    R_ISOLATED = 12 // likewise
-};
+#define R_VALID DC_R_VALID
+#define R_SHADOW DC_R_SHADOW
+#define R_LOWMOD DC_R_LOWMOD
+#define R_SATURATED DC_R_SATURATED
+#define R_UNWRAP DC_R_UNWRAP
+#define R_AMBIGUOUS DC_R_AMBIGUOUS
+#define R_OUTSIDE DC_R_OUTSIDE
+#define R_MIXED DC_R_MIXED
 
 // atan2 to about 1e-5 rad (a minimax polynomial of atan on [0, 1]): the phase needs no more
 // (1e-5 rad of a 16 px period is 3e-5 px) and the library atan2 dominates the kernel on CPUs.
@@ -46,16 +45,19 @@ typedef struct {
     int sat;
 } level_eval;
 
-inline level_eval eval_level(__global const uchar *fr, int is16, size_t npix, size_t i, int4 lv,
-                             __global const float *coef, float full) {
+// The level's phase, modulation and background by its algorithm (dc_level_eval; the host refuses
+// an unsupported id before the launch, which would leave NaN here).
+inline level_eval eval_level(__global const uchar *fr, int is16, size_t npix, size_t i,
+                             __global const dc_level *lv, __global const float *coef, float full) {
     level_eval e;
     e.sat = 0;
-    if (lv.z) {
+    const int how = dc_level_eval(lv->algorithm);
+    if (how == DC_EVAL_LINEAR) {
         float s = 0.0f, c = 0.0f, a = 0.0f;
-        for (int k = 0; k < lv.y; ++k) {
-            const float v = sample(fr, is16, (size_t)(lv.x + k) * npix + i);
+        for (int k = 0; k < lv->steps; ++k) {
+            const float v = sample(fr, is16, (size_t)(lv->first_frame + k) * npix + i);
             e.sat |= v >= full;
-            const int o = 3 * (lv.w + k);
+            const int o = 3 * (lv->coef_offset + k);
             s += coef[o] * v;
             c += coef[o + 1] * v;
             a += coef[o + 2] * v;
@@ -68,11 +70,11 @@ inline level_eval eval_level(__global const uchar *fr, int is16, size_t npix, si
         e.phase = ph;
         e.mod = sqrt(s * s + c * c);
         e.bg = a;
-    } else {
+    } else if (how == DC_EVAL_CARRE) {
         // Carre: shifts -3a, -a, a, 3a; modulation and background at the nominal a = pi/4.
         float I[4];
         for (int k = 0; k < 4; ++k) {
-            I[k] = sample(fr, is16, (size_t)(lv.x + k) * npix + i);
+            I[k] = sample(fr, is16, (size_t)(lv->first_frame + k) * npix + i);
             e.sat |= I[k] >= full;
         }
         const float d03 = I[0] - I[3], d12 = I[1] - I[2];
@@ -90,56 +92,47 @@ inline level_eval eval_level(__global const uchar *fr, int is16, size_t npix, si
         e.phase = ph;
         e.mod = sqrt(bs * bs + bc * bc);
         e.bg = (I[0] + I[1] + I[2] + I[3]) * 0.25f - bc * (-sa + sa) * 0.5f;
+    } else {
+        e.phase = e.mod = e.bg = NAN;
     }
     return e;
 }
 
 inline uchar signal_reason(int sat, float a, float b, float full, float shadow, float minmod) {
-    if (sat)
-        return R_SATURATED;
-    if (a + b < shadow * full)
-        return R_SHADOW;
-    if (b < minmod * full)
-        return R_LOWMOD;
-    return R_VALID;
+    return (uchar)dc_signal_reason(sat, a, b, full, shadow, minmod);
 }
 
 // Temporal phase shifting with hierarchical unwrapping (levels coarse to fine).
-// prm: full, extent, top_wrap, tol, (unused), shadow, minmod; ratio_min: per level, the
-// smallest accepted B(l) / B(l - 1).
+// prm: full, extent, top_wrap, tol, shadow, minmod; ratio_min: per level, the smallest accepted
+// B(l) / B(l - 1).
 __kernel void psp_decode(__global const uchar *fr, int is16, int npix, int nlev,
-                         __global const int4 *levels, __global const float *periods,
-                         __global const float *coef, __global const float *prm,
-                         __global float *coord, __global float *modulation, __global float *phase,
-                         __global float *mean, __global uchar *reason,
-                         __global const float *ratio_min) {
+                         __global const dc_level *levels, __global const float *coef,
+                         __global const dc_params *prm, __global float *coord,
+                         __global float *modulation, __global float *phase, __global float *mean,
+                         __global uchar *reason, __global const float *ratio_min) {
     const int gi = get_global_id(0);
     if (gi >= npix)
         return;
     const size_t i = (size_t)gi;
-    const float full = prm[0], extent = prm[1], top_wrap = prm[2], tol = prm[3];
+    const float full = prm->full, extent = prm->extent, top_wrap = prm->top_wrap, tol = prm->tol;
     int sat = 0, inconsistent = 0;
     float x = 0.0f, prev_mod = 0.0f;
     level_eval e;
     for (int l = 0; l < nlev; ++l) {
-        e = eval_level(fr, is16, (size_t)npix, i, levels[l], coef, full);
+        e = eval_level(fr, is16, (size_t)npix, i, levels + l, coef, full);
         sat |= e.sat;
-        const float per = periods[l];
+        const float per = levels[l].period;
         const float frac = e.phase / TWO_PI;
         if (l == 0) {
             x = frac * per;
             if (x >= top_wrap)
                 x -= per;
         } else {
-            const float t = x / per - frac;
-            const float k = rint(t);
-            if (fabs(t - k) > tol || e.mod < ratio_min[l] * prev_mod)
-                inconsistent = 1;
-            x = (k + frac) * per;
+            x = dc_unwrap_step(x, per, frac, tol, e.mod, ratio_min[l], prev_mod, &inconsistent);
         }
         prev_mod = e.mod;
     }
-    uchar r = signal_reason(sat, e.bg, e.mod, full, prm[5], prm[6]);
+    uchar r = signal_reason(sat, e.bg, e.mod, full, prm->shadow, prm->minmod);
     if (r == R_VALID && inconsistent)
         r = R_UNWRAP;
     if (r == R_VALID && (x < -0.5f || x > extent - 0.5f))
@@ -156,26 +149,25 @@ __kernel void psp_decode(__global const uchar *fr, int is16, int npix, int nlev,
 
 // Three-frequency heterodyne. prm: full, extent, tol, shadow, minmod.
 __kernel void heterodyne_decode(__global const uchar *fr, int is16, int npix,
-                                __global const int4 *levels, __global const float *periods,
-                                __global const float *coef, __global const float *prm,
-                                __global float *coord, __global float *modulation,
-                                __global float *phase, __global float *mean,
-                                __global uchar *reason) {
+                                __global const dc_level *levels, __global const float *coef,
+                                __global const dc_params *prm, __global float *coord,
+                                __global float *modulation, __global float *phase,
+                                __global float *mean, __global uchar *reason) {
     const int gi = get_global_id(0);
     if (gi >= npix)
         return;
     const size_t i = (size_t)gi;
-    const float full = prm[0], extent = prm[1], tol = prm[2];
+    const float full = prm->full, extent = prm->extent, tol = prm->tol;
     level_eval e[3];
     int sat = 0;
     float minmod = 0.0f, sumbg = 0.0f;
     for (int l = 0; l < 3; ++l) {
-        e[l] = eval_level(fr, is16, (size_t)npix, i, levels[l], coef, full);
+        e[l] = eval_level(fr, is16, (size_t)npix, i, levels + l, coef, full);
         sat |= e[l].sat;
         minmod = l == 0 ? e[l].mod : fmin(minmod, e[l].mod);
         sumbg += e[l].bg;
     }
-    const float p0 = periods[0], p1 = periods[1], p2 = periods[2];
+    const float p0 = levels[0].period, p1 = levels[1].period, p2 = levels[2].period;
     const float l01 = p0 * p1 / (p1 - p0), l02 = p0 * p2 / (p2 - p0);
     const float wrap01 = extent + 0.5f * (l01 - extent);
     const float f0 = e[0].phase / TWO_PI, f1 = e[1].phase / TWO_PI, f2 = e[2].phase / TWO_PI;
@@ -208,7 +200,7 @@ __kernel void heterodyne_decode(__global const uchar *fr, int is16, int npix,
         if (fabs(xs[l] - xm) > tol * p0)
             inconsistent = 1;
     const float bg = sumbg / 3.0f;
-    uchar r = signal_reason(sat, bg, minmod, full, prm[3], prm[4]);
+    uchar r = signal_reason(sat, bg, minmod, full, prm->shadow, prm->minmod);
     if (r == R_VALID && inconsistent)
         r = R_UNWRAP;
     if (r == R_VALID && (xm < -0.5f || xm > extent - 0.5f))
@@ -223,112 +215,87 @@ __kernel void heterodyne_decode(__global const uchar *fr, int is16, int npix,
     reason[i] = r;
 }
 
-inline int gray_to_index(int g) {
-    int m = g;
-    for (int s = 1; s < 32; s <<= 1)
-        m ^= m >> s;
-    return m;
-}
-
-// decode::code_is_ambiguous.
-inline int code_is_ambiguous(int g, int und, int max_und) {
-    if (!und)
-        return 0;
-    const int low = und & -und, high = und ^ low;
-    if ((high & (high - 1)) || (high && max_und < 2))
-        return 1;
-    const int m = gray_to_index(g), a = gray_to_index(g ^ low);
-    if (!high)
-        return abs(m - a) != 1;
-    const int b = gray_to_index(g ^ high), c = gray_to_index(g ^ und);
-    const int lo = min(min(m, a), min(b, c)), hi = max(max(m, a), max(b, c));
-    return hi - lo != 3;
-}
-
-// Gray code (decode::gray_reference). prm: full, extent, shadow, minmod, read noise^2 (DN^2),
-// shot (DN^2 per DN), significance^2.
-// ip: white frame, black frame (-1: none), first frame, bits, unit, inverse (0/1), use_level
-// (1: `level` gives the threshold A without inverse patterns or white and black frames),
-// undecidable bits allowed (code_is_ambiguous).
-// code: index or -1.
-__kernel void gray_decode(__global const uchar *fr, int is16, int npix, __global const int *ip,
-                          __global const float *prm, int4 level, __global const float *coef,
-                          __global int *code, __global uchar *reason) {
+// Gray code (decode::gray_reference). prm: full, extent, shadow, minmod, the noise model (read2,
+// shot, z2), the block (white and black frames, -1: none; first frame, bits, unit, inverse),
+// use_level (1: `level` gives the threshold A without inverse patterns or white and black
+// frames), max_undecidable (dc_code_is_ambiguous). code: index or -1.
+__kernel void gray_decode(__global const uchar *fr, int is16, int npix,
+                          __global const dc_params *prm, __global const dc_level *level,
+                          __global const float *coef, __global int *code, __global uchar *reason) {
     const int gi = get_global_id(0);
     if (gi >= npix)
         return;
     const size_t i = (size_t)gi, n = (size_t)npix;
-    const float full = prm[0], read2 = prm[4], shot = prm[5], z2 = prm[6];
-    const int has_wb = ip[0] >= 0 && ip[1] >= 0, inverse = ip[5];
+    const float full = prm->full, read2 = prm->read2, shot = prm->shot, z2 = prm->z2;
+    const int has_wb = prm->white_frame >= 0 && prm->black_frame >= 0, inverse = prm->gray_inverse;
     uchar r = R_VALID;
     float thr = 0.0f, thr_var = 0.0f;
     if (has_wb) {
-        const float white = sample(fr, is16, (size_t)ip[0] * n + i);
-        const float black = sample(fr, is16, (size_t)ip[1] * n + i);
+        const float white = sample(fr, is16, (size_t)prm->white_frame * n + i);
+        const float black = sample(fr, is16, (size_t)prm->black_frame * n + i);
         thr = 0.5f * (white + black);
         thr_var = 0.25f * ((read2 + fmax(white, 0.0f) * shot) + (read2 + fmax(black, 0.0f) * shot));
         if (white >= full)
             r = R_SATURATED;
-        else if (white < prm[2] * full)
+        else if (white < prm->shadow * full)
             r = R_SHADOW;
-        else if (white - black < prm[3] * full)
+        else if (white - black < prm->minmod * full)
             r = R_LOWMOD;
     }
-    if (ip[6] && (!inverse || !has_wb)) {
+    if (prm->use_level && (!inverse || !has_wb)) {
         const level_eval e = eval_level(fr, is16, n, i, level, coef, full);
         thr = e.bg;
-        thr_var = (read2 + fmax(e.bg, 0.0f) * shot) * (1.0f / (float)level.y);
+        thr_var = (read2 + fmax(e.bg, 0.0f) * shot) * (1.0f / (float)level->steps);
     }
+    const int first = prm->gray_first;
     int bits = 0, und = 0;
-    for (int b = 0; b < ip[3]; ++b) {
+    for (int b = 0; b < prm->gray_bits; ++b) {
         float d, var;
         if (inverse) {
-            const float i1 = sample(fr, is16, (size_t)(ip[2] + 2 * b) * n + i);
-            const float i2 = sample(fr, is16, (size_t)(ip[2] + 2 * b + 1) * n + i);
+            const float i1 = sample(fr, is16, (size_t)(first + 2 * b) * n + i);
+            const float i2 = sample(fr, is16, (size_t)(first + 2 * b + 1) * n + i);
             d = i1 - i2;
             var = (read2 + fmax(i1, 0.0f) * shot) + (read2 + fmax(i2, 0.0f) * shot);
         } else {
-            const float i1 = sample(fr, is16, (size_t)(ip[2] + b) * n + i);
+            const float i1 = sample(fr, is16, (size_t)(first + b) * n + i);
             d = 2.0f * (i1 - thr);
             var = 4.0f * ((read2 + fmax(i1, 0.0f) * shot) + thr_var);
         }
         bits = (bits << 1) | (d > 0.0f ? 1 : 0);
         und = (und << 1) | (d * d < z2 * var ? 1 : 0);
     }
-    const int m = gray_to_index(bits);
-    if (r == R_VALID && code_is_ambiguous(bits, und, ip[7]))
+    const int m = dc_gray_to_index(bits);
+    if (r == R_VALID && dc_code_is_ambiguous(bits, und, prm->max_undecidable))
         r = R_AMBIGUOUS;
-    if (r == R_VALID && (float)(m * ip[4]) >= prm[1])
+    if (r == R_VALID && (float)(m * prm->gray_unit) >= prm->extent)
         r = R_OUTSIDE;
     code[i] = r == R_VALID ? m : -1;
     reason[i] = r;
 }
 
 // Gray-code-assisted phase shifting: the level's phase, orders k1 = m >> 1 and k2 = (m + 1) >> 1
-// from the complementary code m. prm: full, extent, shadow, minmod, period.
-__kernel void gray_psp_decode(__global const uchar *fr, int is16, int npix, int4 level,
-                              __global const float *coef, __global const float *prm,
-                              __global const int *code, __global const uchar *gray_reason,
-                              __global float *coord, __global float *modulation,
-                              __global float *phase, __global float *mean, __global uchar *reason) {
+// from the complementary code m (dc_gray_psp_order). prm: full, extent, shadow, minmod.
+__kernel void gray_psp_decode(__global const uchar *fr, int is16, int npix,
+                              __global const dc_level *level, __global const float *coef,
+                              __global const dc_params *prm, __global const int *code,
+                              __global const uchar *gray_reason, __global float *coord,
+                              __global float *modulation, __global float *phase,
+                              __global float *mean, __global uchar *reason) {
     const int gi = get_global_id(0);
     if (gi >= npix)
         return;
     const size_t i = (size_t)gi;
-    const float full = prm[0], extent = prm[1], per = prm[4];
+    const float full = prm->full, extent = prm->extent, per = level->period;
     const level_eval e = eval_level(fr, is16, (size_t)npix, i, level, coef, full);
-    uchar r = signal_reason(e.sat, e.bg, e.mod, full, prm[2], prm[3]);
+    uchar r = signal_reason(e.sat, e.bg, e.mod, full, prm->shadow, prm->minmod);
     if (r == R_VALID || r == R_LOWMOD)
         r = gray_reason[i] != R_VALID ? gray_reason[i] : r;
-    const float q = TWO_PI / 4.0f;
     const float ph = e.phase;
     float c = NAN;
     if (r == R_VALID) {
-        const int m = code[i];
-        const int k1 = m >> 1, k2 = (m + 1) >> 1;
-        const int k = ph < q ? k2 : (ph > 3.0f * q ? k2 - 1 : k1);
-        const int even = (m & 1) == 0;
-        if ((ph > 0.5f * q && ph < 1.5f * q && !even) || (ph > 2.5f * q && ph < 3.5f * q && even))
+        int unwrap = 0;
+        const int k = dc_gray_psp_order(code[i], ph, &unwrap);
+        if (unwrap)
             r = R_UNWRAP;
         c = ((float)k + ph / TWO_PI) * per;
         if (r == R_VALID && (c < -0.5f || c > extent - 0.5f))
@@ -613,14 +580,14 @@ psp_store16(size_t base, const psp_out16 *out, const psp_state16 *st, __global f
 
 // ratio2: per level, the least squared modulation ratio to the previous level in the units of
 // the two levels' scales (negative: any). npix must equal PSP_NPIX, the frame stride.
-__kernel void psp_fixed16(__global const PSP_T *fr, int npix, __global const float *prm,
+__kernel void psp_fixed16(__global const PSP_T *fr, int npix, __global const dc_params *prm,
                           __global const float *ratio2_in, __global float *coord,
                           __global float *modulation, __global uchar *reason, __global float *phase,
                           __global float *mean) {
     (void)npix;
     const size_t n = PSP_NPIX;
-    const float full = prm[0], extent = prm[1], top_wrap = prm[2], tol = prm[3];
-    const float shadow = prm[5], minmod = prm[6];
+    const float full = prm->full, extent = prm->extent, top_wrap = prm->top_wrap, tol = prm->tol;
+    const float shadow = prm->shadow, minmod = prm->minmod;
     float ratio2[PSP_NLEV];
     for (int l = 0; l < PSP_NLEV; ++l)
         ratio2[l] = ratio2_in[l];

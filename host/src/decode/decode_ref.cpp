@@ -121,15 +121,10 @@ void alloc(cv::Size sz, cv::Mat &coord, cv::Mat &mod, cv::Mat &phase, cv::Mat &m
     reason.create(sz, CV_8U);
 }
 
-// Signal checks shared by the phase methods, on the finest level.
+// Signal checks shared by the phase methods, on the finest level (decode_shared.h).
 std::uint8_t signal_reason(bool sat, float a, float b, float full, const DecodeParams &p) {
-    if (sat)
-        return kSaturated;
-    if (a + b < static_cast<float>(p.shadow_level) * full)
-        return kShadow;
-    if (b < static_cast<float>(p.min_modulation) * full)
-        return kLowModulation;
-    return kValid;
+    return static_cast<std::uint8_t>(dc_signal_reason(
+        sat, a, b, full, static_cast<float>(p.shadow_level), static_cast<float>(p.min_modulation)));
 }
 } // namespace
 
@@ -242,11 +237,10 @@ void psp_reference(const PatternSet &set, Axis axis, const io::FrameStack &frame
                     if (coarse >= top_wrap)
                         coarse -= per;
                 } else {
-                    const float t = coarse / per - frac;
-                    const float k = std::nearbyint(t);
-                    if (std::fabs(t - k) > tol || e.mod < ratio_min[i] * prev_mod)
-                        inconsistent = true;
-                    coarse = (k + frac) * per;
+                    int bad = 0;
+                    coarse =
+                        dc_unwrap_step(coarse, per, frac, tol, e.mod, ratio_min[i], prev_mod, &bad);
+                    inconsistent |= bad != 0;
                 }
                 prev_mod = e.mod;
             }
@@ -383,28 +377,11 @@ GraySignal gray_signal(const patterns::GrayBlock &g, const RowSet &rs, int x, in
 } // namespace
 
 int gray_to_index(int gray) {
-    int m = gray;
-    for (int s = 1; s < 32; s <<= 1)
-        m ^= m >> s;
-    return m;
+    return dc_gray_to_index(gray);
 }
 
 bool code_is_ambiguous(int gray, int undecidable, int max_undecidable) {
-    if (!undecidable)
-        return false;
-    const int low = undecidable & -undecidable, high = undecidable ^ low;
-    if ((high & (high - 1)) || (high && max_undecidable < 2))
-        return true; // more undecidable bits than allowed
-    // Every reading the undecidable bits allow must be one run of neighbouring codes: a pixel on
-    // a stripe edge (one bit), or across two neighbouring edges or with the finest bit blurred
-    // below the noise (two bits). Otherwise some reading is far from the others: ambiguous.
-    const int m = gray_to_index(gray), a = gray_to_index(gray ^ low);
-    if (!high)
-        return std::abs(m - a) != 1;
-    const int b = gray_to_index(gray ^ high), c = gray_to_index(gray ^ undecidable);
-    const int lo = std::min(std::min(m, a), std::min(b, c));
-    const int hi = std::max(std::max(m, a), std::max(b, c));
-    return hi - lo != 3;
+    return dc_code_is_ambiguous(gray, undecidable, max_undecidable) != 0;
 }
 
 void gray_reference(const PatternSet &set, const patterns::GrayBlock &g,
@@ -590,7 +567,6 @@ void gray_psp_reference(const PatternSet &set, Axis axis, const io::FrameStack &
     const float full = static_cast<float>(frames.full_scale());
     const float per = static_cast<float>(lv[0].level->period);
     const float extent = static_cast<float>(extent_of(set, axis));
-    const float q = kTwoPi / 4;
     for (int y = 0; y < sz.height; ++y)
         for (int x = 0; x < sz.width; ++x) {
             const float ph = phase.at<float>(y, x);
@@ -601,13 +577,9 @@ void gray_psp_reference(const PatternSet &set, Axis axis, const io::FrameStack &
             const int m = code.at<int>(y, x);
             float c = kNaN;
             if (r == kValid) {
-                const int k1 = m >> 1, k2 = (m + 1) >> 1;
-                const int k = ph < q ? k2 : (ph > 3 * q ? k2 - 1 : k1);
-                // The finest code bit says which half period the pixel is in; away from the
-                // half-period edges it must agree with the phase.
-                const bool even = (m & 1) == 0;
-                if ((ph > 0.5f * q && ph < 1.5f * q && !even) ||
-                    (ph > 2.5f * q && ph < 3.5f * q && even))
+                int unwrap = 0;
+                const int k = dc_gray_psp_order(m, ph, &unwrap);
+                if (unwrap)
                     r = kUnwrapInconsistent;
                 c = (static_cast<float>(k) + ph / kTwoPi) * per;
                 if (r == kValid && (c < -0.5f || c > extent - 0.5f))

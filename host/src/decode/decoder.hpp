@@ -3,6 +3,7 @@
 // same per-pixel work and are tested against it.
 #pragma once
 
+#include "decode/decode_shared.h"
 #include "io/frames.hpp"
 #include "patterns/pattern_set.hpp"
 
@@ -15,24 +16,29 @@
 namespace fringe::decode {
 
 // Why a pixel has no point. Stored per pixel in DecodeResult::reason (CV_8U).
+// The values are decode_shared.h's (DC_R_*), which the OpenCL kernels use too.
 enum Reason : std::uint8_t {
-    kValid = 0,
-    kShadow = 1,             // too dark: no projector light reaches the pixel
-    kLowModulation = 2,      // fringe contrast below the threshold
-    kSaturated = 3,          // a sample at full scale
-    kUnwrapInconsistent = 4, // the levels / codes disagree about the fringe order
-    kCodeAmbiguous = 5,      // undecidable Gray bits allow far-apart codes
-    kOutsideProjector = 6,   // decoded coordinate outside the projector image
-    kNoAnchor = 7,           // FTP: region without an absolute phase reference
-    kTriangulation = 8,      // no point in front of both devices
-    kDepthOutlier = 9,       // depth far from all its neighbours (mixed pixel at an edge)
-    kMixedPixel = 10,        // fringe contrast B / A well below a neighbour's: the pixel
-                             // straddles a depth edge, so its phase mixes two surfaces
-    kRayGap = 11,            // both axes coded: the decoded (column, row) lies off the epipolar
-                             // line of the pixel (the two codes do not meet on its camera ray)
-    kIsolated = 12,          // no support: no valid 8-neighbour, or a speckle region smaller
-                             // than DecodeParams::speckle_size whose depth joins nothing around
-    kReasonCount = 13
+    kValid = DC_R_VALID,
+    kShadow = DC_R_SHADOW,               // too dark: no projector light reaches the pixel
+    kLowModulation = DC_R_LOWMOD,        // fringe contrast below the threshold
+    kSaturated = DC_R_SATURATED,         // a sample at full scale
+    kUnwrapInconsistent = DC_R_UNWRAP,   // the levels / codes disagree about the fringe order
+    kCodeAmbiguous = DC_R_AMBIGUOUS,     // undecidable Gray bits allow far-apart codes
+    kOutsideProjector = DC_R_OUTSIDE,    // decoded coordinate outside the projector image
+    kNoAnchor = DC_R_NO_ANCHOR,          // FTP: region without an absolute phase reference
+    kTriangulation = DC_R_TRIANGULATION, // no point in front of both devices
+    kDepthOutlier = DC_R_DEPTH_OUTLIER,  // depth far from all its neighbours (mixed pixel at
+                                         // an edge)
+    kMixedPixel = DC_R_MIXED,            // fringe contrast B / A well below a neighbour's:
+                                         // the pixel straddles a depth edge, so its phase
+                                         // mixes two surfaces
+    kRayGap = DC_R_RAYGAP,               // both axes coded: the decoded (column, row) lies
+                                         // off the epipolar line of the pixel (the two codes
+                                         // do not meet on its camera ray)
+    kIsolated = DC_R_ISOLATED,           // no support: no valid 8-neighbour, or a speckle
+                                         // region smaller than DecodeParams::speckle_size
+                                         // whose depth joins nothing around
+    kReasonCount = DC_R_COUNT
 };
 const char *reason_name(std::uint8_t r);
 

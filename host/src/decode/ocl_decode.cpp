@@ -4,6 +4,7 @@
 
 #include "core/aligned.hpp"
 #include "core/error.hpp"
+#include "decode/decode_shared.h"
 #include "decode/phase.hpp"
 
 #include <cmath>
@@ -77,22 +78,43 @@ void upload_frames(Runtime &rt, const io::FrameStack &frames, FrameBuffer &fb) {
     make_input(rt, fb.buf, src->data(), src->frame_bytes() * src->frames.size());
 }
 
+// The kernels know the algorithms by the ids of decode_shared.h.
+static_assert(int(patterns::PhaseAlgorithm::ThreeStep90) == DC_ALG_3STEP_90 &&
+                  int(patterns::PhaseAlgorithm::ThreeStep120) == DC_ALG_3STEP_120 &&
+                  int(patterns::PhaseAlgorithm::FourStep) == DC_ALG_4STEP &&
+                  int(patterns::PhaseAlgorithm::Carre) == DC_ALG_CARRE &&
+                  int(patterns::PhaseAlgorithm::Hariharan5) == DC_ALG_HARIHARAN5 &&
+                  int(patterns::PhaseAlgorithm::SevenStep) == DC_ALG_7STEP &&
+                  int(patterns::PhaseAlgorithm::EightStep) == DC_ALG_8STEP &&
+                  int(patterns::PhaseAlgorithm::TwelveStep) == DC_ALG_12STEP &&
+                  int(patterns::PhaseAlgorithm::NStep) == DC_ALG_NSTEP,
+              "patterns::PhaseAlgorithm and the DC_ALG_* ids of decode_shared.h differ");
+static_assert(sizeof(dc_level) == DC_LEVEL_SIZE && sizeof(dc_params) == DC_PARAMS_SIZE,
+              "decode_shared.h layouts");
+
 struct LevelTables {
-    std::vector<cl_int4> levels;
-    std::vector<float> periods, coef;
+    std::vector<dc_level> levels;
+    std::vector<float> coef;
 };
+// The level table of the kernels; throws fringe::Error for a level whose algorithm no kernel
+// evaluates (dc_level_eval), before anything runs.
 LevelTables level_tables(const std::vector<const PhaseLevel *> &lv) {
     LevelTables t;
     int offset = 0;
     for (const auto *l : lv) {
-        const bool linear = decode::algorithm_is_linear(l->algorithm);
-        cl_int4 v;
-        v.s[0] = l->first_frame;
-        v.s[1] = l->steps;
-        v.s[2] = linear ? 1 : 0;
-        v.s[3] = offset;
+        const int alg = static_cast<int>(l->algorithm);
+        const int how = dc_level_eval(alg);
+        if (how == DC_EVAL_UNSUPPORTED)
+            throw Error("OpenCL decode: phase algorithm id " + std::to_string(alg) + " (" +
+                        decode::algorithm_name(l->algorithm) + ") has no kernel");
+        const bool linear = how == DC_EVAL_LINEAR;
+        dc_level v{};
+        v.first_frame = l->first_frame;
+        v.steps = l->steps;
+        v.algorithm = alg;
+        v.coef_offset = offset;
+        v.period = static_cast<float>(l->period);
         t.levels.push_back(v);
-        t.periods.push_back(static_cast<float>(l->period));
         if (linear) {
             const auto e = decode::linear_estimator(l->algorithm, l->steps);
             for (int k = 0; k < l->steps; ++k) {
@@ -217,7 +239,7 @@ std::string float_sum(const std::vector<float> &w, int first, float unit) {
     return e.empty() ? "(float16)(0.0f)" : "(" + e + ")";
 }
 LevelSums level_sums(const LevelTables &t, int level, int steps) {
-    const int first = t.levels[static_cast<size_t>(level)].s[3];
+    const int first = t.levels[static_cast<size_t>(level)].coef_offset;
     std::vector<float> ws, wc, wa;
     for (int k = 0; k < steps; ++k) {
         const size_t o = 3 * static_cast<size_t>(first + k);
@@ -247,10 +269,11 @@ constexpr int kPspGroups = 2;
 struct PspJob::Impl {
     Runtime &rt;
     FrameBuffer fb;
-    Buffer blev, bper, bcoef, bprm, bratio, bratio2;
+    Buffer blev, bcoef, bprm, bratio, bratio2;
     PhaseOutputs o;
     cv::Mat &coord, &modulation, &phase, &mean, &reason;
-    std::vector<float> ratio, ratio2, prm;
+    std::vector<float> ratio, ratio2;
+    dc_params prm{};
     LevelTables t;
     cl_kernel k = nullptr;
     bool fixed = false;
@@ -275,16 +298,18 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
     j.t = level_tables(lv);
     const LevelTables &t = j.t;
     const float extent = static_cast<float>(extent_of(set, axis));
-    const float p0 = t.periods[0];
-    j.prm = {static_cast<float>(frames.full_scale()), extent, extent + 0.5f * (p0 - extent),
-             static_cast<float>(p.unwrap_tolerance),  0.0f,   static_cast<float>(p.shadow_level),
-             static_cast<float>(p.min_modulation)};
+    const float p0 = t.levels[0].period;
+    j.prm.full = static_cast<float>(frames.full_scale());
+    j.prm.extent = extent;
+    j.prm.top_wrap = extent + 0.5f * (p0 - extent);
+    j.prm.tol = static_cast<float>(p.unwrap_tolerance);
+    j.prm.shadow = static_cast<float>(p.shadow_level);
+    j.prm.minmod = static_cast<float>(p.min_modulation);
     j.ratio = ratio_min;
     make_input(rt, j.bratio, j.ratio.data(), j.ratio.size() * sizeof(float));
-    make_input(rt, j.blev, t.levels.data(), t.levels.size() * sizeof(cl_int4));
-    make_input(rt, j.bper, t.periods.data(), t.periods.size() * sizeof(float));
+    make_input(rt, j.blev, t.levels.data(), t.levels.size() * sizeof(dc_level));
     make_input(rt, j.bcoef, t.coef.data(), t.coef.size() * sizeof(float));
-    make_input(rt, j.bprm, j.prm.data(), j.prm.size() * sizeof(float));
+    make_input(rt, j.bprm, &j.prm, sizeof j.prm);
     alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, aux, j.o);
     bool all_linear = true;
     for (const auto *l : lv)
@@ -308,19 +333,19 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
     d << "-DPSP_T=" << (j.fb.is16 ? "ushort" : "uchar") << " -DPSP_NLEV=" << lv.size()
       << " -DPSP_NFRAMES=" << nframes << " -DPSP_GROUPS=" << kPspGroups
       << " -DPSP_AUX=" << (aux ? 1 : 0)
-      << " -DPSP_WRAP_ONCE=" << (j.prm[2] >= 0.75f * p0 && j.prm[2] < p0 ? 1 : 0);
+      << " -DPSP_WRAP_ONCE=" << (j.prm.top_wrap >= 0.75f * p0 && j.prm.top_wrap < p0 ? 1 : 0);
     std::vector<LevelSums> sums;
     for (size_t i = 0; i < lv.size(); ++i)
         sums.push_back(level_sums(t, static_cast<int>(i), lv[i]->steps));
     // Hexadecimal float literals: exact, and valid for every value including 0.
-    auto period = [&](size_t i) { return hex_float(t.periods[i]); };
+    auto period = [&](size_t i) { return hex_float(t.levels[i].period); };
     auto scale = [&](size_t i) { return hex_float(sums[i].scale); };
     list("PSP_PERIODS", period, lv.size());
     list("PSP_SCALES", scale, lv.size());
     d << " -DPSP_READS=";
     for (size_t i = 0; i < lv.size(); ++i)
         for (int k = 0; k < lv[i]->steps; ++k)
-            d << "PSP_READ(" << t.levels[i].s[3] + k << "," << lv[i]->first_frame + k << ")";
+            d << "PSP_READ(" << t.levels[i].coef_offset + k << "," << lv[i]->first_frame + k << ")";
     d << " -DPSP_LEVELS=";
     for (size_t i = 0; i < lv.size(); ++i)
         d << "PSP_LEVEL(" << i << "," << sums[i].s << "," << sums[i].c << "," << sums[i].a << ")";
@@ -362,15 +387,14 @@ void PspJob::run() {
         arg(k, 2, static_cast<cl_int>(j.fb.npix));
         arg(k, 3, static_cast<cl_int>(j.nlev));
         arg_mem(k, 4, j.blev);
-        arg_mem(k, 5, j.bper);
-        arg_mem(k, 6, j.bcoef);
-        arg_mem(k, 7, j.bprm);
-        arg_mem(k, 8, j.o.coord);
-        arg_mem(k, 9, j.o.mod);
-        arg_mem(k, 10, j.o.phase);
-        arg_mem(k, 11, j.o.mean);
-        arg_mem(k, 12, j.o.reason);
-        arg_mem(k, 13, j.bratio);
+        arg_mem(k, 5, j.bcoef);
+        arg_mem(k, 6, j.bprm);
+        arg_mem(k, 7, j.o.coord);
+        arg_mem(k, 8, j.o.mod);
+        arg_mem(k, 9, j.o.phase);
+        arg_mem(k, 10, j.o.mean);
+        arg_mem(k, 11, j.o.reason);
+        arg_mem(k, 12, j.bratio);
         launch(j.rt, k, j.fb.npix);
     }
     check(clFinish(j.rt.queue()), "clFinish");
@@ -401,15 +425,16 @@ void heterodyne(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSt
     FrameBuffer fb;
     upload_frames(rt, frames, fb);
     const LevelTables t = level_tables(lv);
-    const std::vector<float> prm = {
-        static_cast<float>(frames.full_scale()), static_cast<float>(extent_of(set, axis)),
-        static_cast<float>(p.unwrap_tolerance), static_cast<float>(p.shadow_level),
-        static_cast<float>(p.min_modulation)};
-    Buffer blev, bper, bcoef, bprm;
-    make_input(rt, blev, t.levels.data(), t.levels.size() * sizeof(cl_int4));
-    make_input(rt, bper, t.periods.data(), t.periods.size() * sizeof(float));
+    dc_params prm{};
+    prm.full = static_cast<float>(frames.full_scale());
+    prm.extent = static_cast<float>(extent_of(set, axis));
+    prm.tol = static_cast<float>(p.unwrap_tolerance);
+    prm.shadow = static_cast<float>(p.shadow_level);
+    prm.minmod = static_cast<float>(p.min_modulation);
+    Buffer blev, bcoef, bprm;
+    make_input(rt, blev, t.levels.data(), t.levels.size() * sizeof(dc_level));
     make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
-    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
+    make_input(rt, bprm, &prm, sizeof prm);
     PhaseOutputs o;
     alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, true, o);
     cl_kernel k = decode_kernel(rt, "heterodyne_decode");
@@ -417,14 +442,13 @@ void heterodyne(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSt
     arg(k, 1, static_cast<cl_int>(fb.is16));
     arg(k, 2, static_cast<cl_int>(fb.npix));
     arg_mem(k, 3, blev);
-    arg_mem(k, 4, bper);
-    arg_mem(k, 5, bcoef);
-    arg_mem(k, 6, bprm);
-    arg_mem(k, 7, o.coord);
-    arg_mem(k, 8, o.mod);
-    arg_mem(k, 9, o.phase);
-    arg_mem(k, 10, o.mean);
-    arg_mem(k, 11, o.reason);
+    arg_mem(k, 4, bcoef);
+    arg_mem(k, 5, bprm);
+    arg_mem(k, 6, o.coord);
+    arg_mem(k, 7, o.mod);
+    arg_mem(k, 8, o.phase);
+    arg_mem(k, 9, o.mean);
+    arg_mem(k, 10, o.reason);
     launch(rt, k, fb.npix);
     sync_outputs(rt, o, coord, modulation, phase, mean, reason);
     check(clFinish(rt.queue()), "clFinish");
@@ -443,31 +467,29 @@ static void gray_on(Runtime &rt, const PatternSet &set, const patterns::GrayBloc
     if (lv.empty() && (set.white_frame < 0 || set.black_frame < 0))
         throw Error("gray: no white and black frames and no phase level to threshold against");
     const LevelTables t = level_tables(lv);
-    const std::vector<cl_int> ip = {set.white_frame,
-                                    set.black_frame,
-                                    g.first_frame,
-                                    g.bits,
-                                    g.unit,
-                                    g.inverse ? 1 : 0,
-                                    lv.empty() ? 0 : 1,
-                                    set.method == patterns::Method::GrayPsp ? 1 : 2};
     // The noise model as decode::gray_reference computes it (in float, the same way).
     const float fullf = static_cast<float>(full);
     const float read = static_cast<float>(p.gray_read_noise) * fullf;
-    const float shot = p.gray_full_well > 0 ? fullf / static_cast<float>(p.gray_full_well) : 0.0f;
-    const std::vector<float> prm = {fullf,
-                                    static_cast<float>(extent_of(set, g.axis)),
-                                    static_cast<float>(p.shadow_level),
-                                    static_cast<float>(p.min_modulation),
-                                    read * read,
-                                    shot,
-                                    static_cast<float>(p.gray_significance * p.gray_significance)};
-    Buffer bip, bprm, bcoef;
-    make_input(rt, bip, ip.data(), ip.size() * sizeof(cl_int));
-    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
-    cl_int4 level{};
+    dc_params prm{};
+    prm.full = fullf;
+    prm.extent = static_cast<float>(extent_of(set, g.axis));
+    prm.shadow = static_cast<float>(p.shadow_level);
+    prm.minmod = static_cast<float>(p.min_modulation);
+    prm.read2 = read * read;
+    prm.shot = p.gray_full_well > 0 ? fullf / static_cast<float>(p.gray_full_well) : 0.0f;
+    prm.z2 = static_cast<float>(p.gray_significance * p.gray_significance);
+    prm.white_frame = set.white_frame;
+    prm.black_frame = set.black_frame;
+    prm.gray_first = g.first_frame;
+    prm.gray_bits = g.bits;
+    prm.gray_unit = g.unit;
+    prm.gray_inverse = g.inverse ? 1 : 0;
+    prm.use_level = lv.empty() ? 0 : 1;
+    prm.max_undecidable = set.method == patterns::Method::GrayPsp ? 1 : 2;
+    Buffer bprm, blev, bcoef;
+    make_input(rt, bprm, &prm, sizeof prm);
     if (!lv.empty()) {
-        level = t.levels[0];
+        make_input(rt, blev, t.levels.data(), sizeof(dc_level));
         make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
     }
     make_output(rt, bcode, code);
@@ -476,12 +498,11 @@ static void gray_on(Runtime &rt, const PatternSet &set, const patterns::GrayBloc
     arg_mem(k, 0, fb.buf);
     arg(k, 1, static_cast<cl_int>(fb.is16));
     arg(k, 2, static_cast<cl_int>(fb.npix));
-    arg_mem(k, 3, bip);
-    arg_mem(k, 4, bprm);
-    arg(k, 5, level);
-    arg_mem(k, 6, bcoef);
-    arg_mem(k, 7, bcode);
-    arg_mem(k, 8, breason);
+    arg_mem(k, 3, bprm);
+    arg_mem(k, 4, blev);
+    arg_mem(k, 5, bcoef);
+    arg_mem(k, 6, bcode);
+    arg_mem(k, 7, breason);
     launch(rt, k, fb.npix);
     check(clFinish(rt.queue()), "clFinish");
 }
@@ -518,19 +539,22 @@ void gray_psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStac
     Buffer bcode, bgreason;
     gray_on(rt, set, *g, fb, frames.full_scale(), p, code, greason, bcode, bgreason);
     const LevelTables t = level_tables(lv);
-    const std::vector<float> prm = {
-        static_cast<float>(frames.full_scale()), static_cast<float>(extent_of(set, axis)),
-        static_cast<float>(p.shadow_level), static_cast<float>(p.min_modulation), t.periods[0]};
-    Buffer bcoef, bprm;
+    dc_params prm{};
+    prm.full = static_cast<float>(frames.full_scale());
+    prm.extent = static_cast<float>(extent_of(set, axis));
+    prm.shadow = static_cast<float>(p.shadow_level);
+    prm.minmod = static_cast<float>(p.min_modulation);
+    Buffer blev, bcoef, bprm;
+    make_input(rt, blev, t.levels.data(), sizeof(dc_level));
     make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
-    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
+    make_input(rt, bprm, &prm, sizeof prm);
     PhaseOutputs o;
     alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, true, o);
     cl_kernel k = decode_kernel(rt, "gray_psp_decode");
     arg_mem(k, 0, fb.buf);
     arg(k, 1, static_cast<cl_int>(fb.is16));
     arg(k, 2, static_cast<cl_int>(fb.npix));
-    arg(k, 3, t.levels[0]);
+    arg_mem(k, 3, blev);
     arg_mem(k, 4, bcoef);
     arg_mem(k, 5, bprm);
     arg_mem(k, 6, bcode);
