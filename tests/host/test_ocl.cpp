@@ -306,6 +306,66 @@ void gray_without_inverse_kernels_match_reference(void **) {
     }
 }
 
+// Carre on both paths: the modulation and background follow the pixel's own step (1.0, pi/2 and
+// 2.0 rad) on the kernel as on the C++ reference: B within 1% and A within 1/255 of full scale
+// wherever |sin(phi)| > 0.5, B within 5% on average over the phase (test_phase.cpp's bounds).
+// 16-bit samples A + B cos(phi + delta_n), phi over the image.
+void carre_modulation_follows_the_step(void **) {
+    ocl::Runtime *rt = runtime();
+    if (!rt)
+        skip();
+    const double kPi = 3.14159265358979323846;
+    const int w = 96, h = 8;
+    patterns::PatternSet set;
+    set.method = patterns::Method::Psp;
+    set.width = 1024;
+    set.height = 768;
+    patterns::PhaseLevel l;
+    l.algorithm = patterns::PhaseAlgorithm::Carre;
+    l.steps = 4;
+    l.period = 1024;
+    l.shifts = patterns::algorithm_shifts(l.algorithm, 4);
+    set.levels = {l};
+    const double A = 30000, B = 25000;
+    for (double step : {1.0, kPi / 2, 2.0}) {
+        io::FrameStack st;
+        st.bits = 16;
+        for (int k = 0; k < 4; ++k) {
+            cv::Mat f(h, w, CV_16U);
+            for (int y = 0; y < h; ++y)
+                for (int x = 0; x < w; ++x) {
+                    const double phi = 2 * kPi * (y * w + x + 0.5) / (w * h);
+                    f.at<unsigned short>(y, x) = static_cast<unsigned short>(
+                        std::lround(A + B * std::cos(phi + (k - 1.5) * step)));
+                }
+            st.frames.push_back(f);
+        }
+        st.pack();
+        const std::vector<float> ratio = {0.0f};
+        cv::Mat c[2], m[2], ph[2], a[2], r[2];
+        decode::psp_reference(set, Axis::X, st, {}, ratio, c[0], m[0], ph[0], a[0], r[0]);
+        ocl::psp(*rt, set, Axis::X, st, {}, ratio, c[1], m[1], ph[1], a[1], r[1]);
+        for (int d = 0; d < 2; ++d) {
+            double worst_b = 0, worst_a = 0, mean_b = 0;
+            for (int y = 0; y < h; ++y)
+                for (int x = 0; x < w; ++x) {
+                    const double phi = 2 * kPi * (y * w + x + 0.5) / (w * h);
+                    mean_b += (m[d].at<float>(y, x) / B - 1) / (w * h);
+                    if (std::fabs(std::sin(phi)) <= 0.5)
+                        continue;
+                    worst_b = std::fmax(worst_b, std::fabs(m[d].at<float>(y, x) / B - 1));
+                    worst_a = std::fmax(worst_a, std::fabs(a[d].at<float>(y, x) - A) / 65535);
+                }
+            std::printf("carre, step %.2f rad, %s: B within %.2e, A within %.2e of full scale, "
+                        "mean B error %.2e\n",
+                        step, d ? "opencl" : "cpu-ref", worst_b, worst_a, mean_b);
+            assert_true(worst_b < 0.01);
+            assert_true(worst_a < 1.0 / 255);
+            assert_true(std::fabs(mean_b) < 0.05);
+        }
+    }
+}
+
 // A level whose algorithm id no kernel evaluates is refused before a launch, with the id in the
 // message, by every kernel that reads levels (never decoded with another algorithm's formula).
 void unsupported_algorithm_is_refused(void **) {
@@ -378,6 +438,7 @@ int main() {
         cmocka_unit_test(gray_kernels_match_reference),
         cmocka_unit_test(gray_without_inverse_kernels_match_reference),
         cmocka_unit_test(unsupported_algorithm_is_refused),
+        cmocka_unit_test(carre_modulation_follows_the_step),
         cmocka_unit_test(program_binary_is_cached),
     };
     const int rc = cmocka_run_group_tests_name("ocl", tests, nullptr, nullptr);

@@ -74,6 +74,34 @@ void every_algorithm_recovers_every_phase(void **) {
     }
 }
 
+// Carre's modulation B and background A follow the pixel's own step: at steps 2a of 1.0, pi/2 and
+// 2.0 rad, B within 1% and A within 1 DN wherever |sin(phi)| > 0.5, and B within 5% on average
+// over the phase (where sin(phi) vanishes the samples do not determine the step and the nominal
+// one decides; at the nominal step B was 38% low at 1.0 rad). 8-bit scale: A 120, B 100.
+void carre_modulation_follows_the_step(void **) {
+    for (double step : {1.0, kPi / 2, 2.0}) {
+        const double a = step / 2;
+        const std::vector<double> shifts = {-3 * a, -a, a, 3 * a};
+        double worst_b = 0, worst_a = 0, mean_b = 0;
+        for (int i = 0; i < 720; ++i) {
+            const double phi = 2 * kPi * (i + 0.5) / 720.0;
+            const auto v = samples(shifts, 120, 100, phi);
+            const PhaseSample s = estimate_phase(PhaseAlgorithm::Carre, v.data(), 4);
+            mean_b += (s.modulation / 100 - 1) / 720;
+            if (std::fabs(std::sin(phi)) <= 0.5)
+                continue;
+            worst_b = std::fmax(worst_b, std::fabs(s.modulation / 100 - 1));
+            worst_a = std::fmax(worst_a, std::fabs(s.background - 120));
+        }
+        std::printf("carre, step %.2f rad: B within %.2e, A within %.2e DN (|sin phi| > 0.5); "
+                    "mean B error %.2e\n",
+                    step, worst_b, worst_a, mean_b);
+        if (worst_b > 0.01 || worst_a > 1 || std::fabs(mean_b) > 0.05)
+            fail_msg("carre, step %g rad: B error %g, A error %g DN, mean B error %g", step,
+                     worst_b, worst_a, mean_b);
+    }
+}
+
 void carre_is_exact_for_any_step(void **) {
     // Carre's shifts are -3a, -a, a, 3a for an unknown a: the phase is exact for every a.
     for (double a : {0.25, 0.5, kPi / 4, 1.0, 1.3}) {
@@ -204,6 +232,7 @@ int main() {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(every_algorithm_recovers_every_phase),
         cmocka_unit_test(carre_is_exact_for_any_step),
+        cmocka_unit_test(carre_modulation_follows_the_step),
         cmocka_unit_test(hariharan_tolerates_detuning),
         cmocka_unit_test(nstep_rejects_harmonics_below_n_minus_1),
         cmocka_unit_test(bad_names_and_steps_are_rejected),

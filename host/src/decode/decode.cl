@@ -71,7 +71,8 @@ inline level_eval eval_level(__global const uchar *fr, int is16, size_t npix, si
         e.mod = sqrt(s * s + c * c);
         e.bg = a;
     } else if (how == DC_EVAL_CARRE) {
-        // Carre: shifts -3a, -a, a, 3a; modulation and background at the nominal a = pi/4.
+        // Carre: shifts -3a, -a, a, 3a; modulation and background at the pixel's own step
+        // (c = cos^2(a), decode::carre_cos2; the pull w is four 8-bit steps, squared).
         float I[4];
         for (int k = 0; k < 4; ++k) {
             I[k] = sample(fr, is16, (size_t)(lv->first_frame + k) * npix + i);
@@ -87,11 +88,14 @@ inline level_eval eval_level(__global const uchar *fr, int is16, size_t npix, si
             ph += TWO_PI;
         if (ph >= TWO_PI)
             ph = 0.0f;
-        const float sa = 0.70710678f;
-        const float bs = d12 / (2.0f * sa), bc = den / (8.0f * sa * sa * sa);
+        const float dn = full * (4.0f / 255.0f), w = dn * dn;
+        const float c =
+            clamp((d12 * (d12 + d03) + 2.0f * w) / (4.0f * d12 * d12 + 4.0f * w), 0.05f, 0.95f);
+        const float ca = sqrt(c), sa2 = 1.0f - c;
+        const float bs = d12 / (2.0f * sqrt(sa2)), bc = den / (8.0f * sa2 * ca);
         e.phase = ph;
         e.mod = sqrt(bs * bs + bc * bc);
-        e.bg = (I[0] + I[1] + I[2] + I[3]) * 0.25f - bc * (-sa + sa) * 0.5f;
+        e.bg = (I[0] + I[1] + I[2] + I[3]) * 0.25f - bc * ca * (2.0f * c - 1.0f);
     } else {
         e.phase = e.mod = e.bg = NAN;
     }
@@ -406,12 +410,13 @@ __kernel void mixed_pixels(__global const float *mod, __global const float *mean
 // PSP_LEVEL(level, S, C, A) per level, S, C and A being expressions of the samples (PSP_I(o) the
 // integer sample o, PSP_F(o) the same as a float) for the level's sine and cosine sums and its
 // background, the sums in units of the level's scale (the true sums are scale x S and
-// scale x C). Where every weight of a sum has the same magnitude (4-step; the 5-step sine) the host
-// writes the sums as integer additions of the samples, converted once; otherwise as weighted
-// float sums. The code is straight-line (no loop to unroll), so zero weights drop out. Same
-// decisions as psp_decode in cheaper arithmetic: phases in turns (fractions of a cycle),
-// squared modulations for the level-to-level ratio test, one square root (the finest level's
-// modulation, an output).
+// scale x C). Where every weight of the cosine sum has the same magnitude (4-step, the 3-step-90
+// cosine) the host writes it, and the sine sum where its weights share that magnitude (4-step),
+// as integer additions of the samples, converted once; otherwise as weighted float sums (the
+// Schwider-Hariharan level: both). The code is straight-line (no loop to unroll), so zero weights
+// drop out. Same decisions as psp_decode in cheaper arithmetic: phases in turns (fractions of a
+// cycle), squared modulations for the level-to-level ratio test, one square root (the finest
+// level's modulation, an output).
 __constant float psp_period[PSP_NLEV] = {PSP_PERIODS};
 __constant float psp_scale[PSP_NLEV] = {PSP_SCALES};
 

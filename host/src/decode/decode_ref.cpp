@@ -92,7 +92,7 @@ LevelEval eval_level(const LevelCoeffs &c, const RowSet &rs, int x, float full,
             v[k] = rs.at(f0 + k, x);
             e.sat |= v[k] >= full;
         }
-        const PhaseSample ps = estimate_phase(c.level->algorithm, v, n);
+        const PhaseSample ps = estimate_phase(c.level->algorithm, v, n, full);
         e.phase = static_cast<float>(ps.phase);
         e.mod = static_cast<float>(ps.modulation);
         e.bg = static_cast<float>(ps.background);

@@ -202,11 +202,14 @@ std::string hex_float(float v) {
 }
 
 // The sums of one linear level as OpenCL C expressions of its samples (psp_fixed16's PSP_LEVEL
-// arguments): s and c in units of `scale`, a as it is. A sum whose non-zero weights share one
-// magnitude w (4-step: +-1/2; Schwider-Hariharan's sine, the 3-step-90 cosine) is w times an
-// integer sum of samples: written as integer additions and one conversion, exact. Otherwise a float
-// sum of weighted samples, zero weights left out. s and c share the scale of c when c is an integer
-// sum (atan2 needs only their ratio; the modulation is scaled once at the end).
+// arguments): s and c in units of `scale`, a as it is. A cosine sum whose non-zero weights share
+// one magnitude w (4-step: +-1/2; the 3-step-90 cosine) is w times an integer sum of samples:
+// written as integer additions and one conversion, exact; s then shares the scale w, as an
+// integer sum too where its weights have that magnitude (4-step), else as a float sum. Where the
+// cosine weights differ (Schwider-Hariharan: -1/4, 1/2, -1/4), both are float sums of weighted
+// samples, zero weights left out, its +-1/2 sine included (atan2 needs only the ratio of s and
+// c; the modulation is scaled once at the end). The background a is an integer sum times its
+// common weight where it has one.
 struct LevelSums {
     std::string s, c, a;
     float scale = 1.0f;

@@ -102,7 +102,18 @@ LinearEstimator linear_estimator(PhaseAlgorithm a, int steps) {
     return e;
 }
 
-static PhaseSample carre(const double *I) {
+// Carre's step: cos^2(a) of the half step a from the sine differences,
+//   (I0 - I3) / (I1 - I2) = sin(3a) / sin(a) = 4 cos^2(a) - 1,
+// as the least-squares solution of 4 c d12 = d12 + d03 with a pull `w` (DN^2) towards the
+// nominal c0 = cos^2(pi/4) = 1/2, which decides where d12 (prop. to sin(phi)) vanishes and the
+// samples do not determine the step; clamped to steps 2a in [0.45, 2.69] rad. See README.md,
+// "Carre".
+double carre_cos2(double d12, double d03, double w) {
+    const double c = (d12 * (d12 + d03) + 2 * w) / (4 * d12 * d12 + 4 * w);
+    return std::fmin(std::fmax(c, 0.05), 0.95);
+}
+
+static PhaseSample carre(const double *I, double w) {
     // Shifts -3a, -a, a, 3a (a unknown, 0 < a < pi/2):
     //   I0 - I3 = 2B sin(phi) sin(3a), I1 - I2 = 2B sin(phi) sin(a),
     //   (I1 + I2) - (I0 + I3) = 8 B cos(phi) sin^2(a) cos(a)
@@ -116,19 +127,22 @@ static PhaseSample carre(const double *I) {
         num = -num;
     PhaseSample out;
     out.phase = wrap_2pi(std::atan2(num, den));
-    // Modulation and background at the nominal step a = pi/4.
-    const double sa = std::sin(kPi / 4), ca = std::cos(kPi / 4);
-    const double bs = d12 / (2 * sa), bc = den / (8 * sa * sa * ca);
+    // Modulation and background at the pixel's own step: c = cos^2(a).
+    const double c = carre_cos2(d12, d03, w);
+    const double ca = std::sqrt(c), sa2 = 1 - c;
+    const double bs = d12 / (2 * std::sqrt(sa2)), bc = den / (8 * sa2 * ca);
     out.modulation = std::hypot(bs, bc);
-    // mean of cos(phi + delta) over the four nominal shifts: cos(phi) (cos 3a + cos a) / 2
-    out.background = (I[0] + I[1] + I[2] + I[3]) / 4 - bc * (std::cos(3 * kPi / 4) + ca) / 2;
+    // mean of cos(phi + delta) over the four shifts: cos(phi) (cos 3a + cos a) / 2, and
+    // cos 3a + cos a = 2 cos(a) (2 cos^2(a) - 1).
+    out.background = (I[0] + I[1] + I[2] + I[3]) / 4 - bc * ca * (2 * c - 1);
     return out;
 }
 
-PhaseSample estimate_phase(PhaseAlgorithm a, const double *samples, int steps) {
+PhaseSample estimate_phase(PhaseAlgorithm a, const double *samples, int steps, double full) {
     if (a == PhaseAlgorithm::Carre) {
         check_algorithm_steps(a, steps, "phase algorithm");
-        return carre(samples);
+        const double dn = 4 * full / 255; // four 8-bit steps, in the samples' units
+        return carre(samples, dn * dn);
     }
     const LinearEstimator e = linear_estimator(a, steps);
     double s = 0, c = 0, bg = 0;

@@ -37,8 +37,12 @@ struct PhaseSample {
     double background = 0; // A
 };
 
-// One pixel: `samples` holds `steps` values in projection order.
-PhaseSample estimate_phase(PhaseAlgorithm a, const double *samples, int steps);
+// One pixel: `samples` holds `steps` values in projection order, `full` the full scale of the
+// samples (255 for 8-bit frames; Carre's step estimate takes its noise scale from it).
+PhaseSample estimate_phase(PhaseAlgorithm a, const double *samples, int steps, double full = 255.0);
+// Carre: cos^2 of the pixel's half step a from d12 = I1 - I2 and d03 = I0 - I3, pulled towards
+// the nominal 1/2 by w (DN^2) where d12 is small (README.md, "Carre").
+double carre_cos2(double d12, double d03, double w);
 
 // Wraps an angle into [0, 2 pi).
 double wrap_2pi(double phi);
