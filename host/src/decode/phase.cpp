@@ -10,19 +10,6 @@ namespace fringe::decode {
 
 namespace {
 constexpr double kPi = 3.14159265358979323846;
-
-struct Named {
-    PhaseAlgorithm id;
-    const char *name;
-    int frames;
-};
-const Named kAlgorithms[] = {
-    {PhaseAlgorithm::ThreeStep90, "3step-90", 3},  {PhaseAlgorithm::ThreeStep120, "3step-120", 3},
-    {PhaseAlgorithm::FourStep, "4step", 4},        {PhaseAlgorithm::Carre, "carre", 4},
-    {PhaseAlgorithm::Hariharan5, "hariharan5", 5}, {PhaseAlgorithm::SevenStep, "7step", 7},
-    {PhaseAlgorithm::EightStep, "8step", 8},       {PhaseAlgorithm::TwelveStep, "12step", 12},
-    {PhaseAlgorithm::NStep, "nstep", 0},
-};
 } // namespace
 
 double wrap_2pi(double phi) {
@@ -32,74 +19,6 @@ double wrap_2pi(double phi) {
     if (w >= 2 * kPi)
         w = 0;
     return w;
-}
-
-PhaseAlgorithm parse_algorithm(const std::string &name, const std::string &where) {
-    for (const auto &a : kAlgorithms)
-        if (name == a.name)
-            return a.id;
-    throw Error(where + ": unknown phase algorithm '" + name +
-                "' (known: 3step-90, 3step-120, 4step, carre, hariharan5, 7step, 8step, 12step, "
-                "nstep)");
-}
-
-const char *algorithm_name(PhaseAlgorithm a) {
-    for (const auto &n : kAlgorithms)
-        if (n.id == a)
-            return n.name;
-    return "?";
-}
-
-int algorithm_frames(PhaseAlgorithm a) {
-    for (const auto &n : kAlgorithms)
-        if (n.id == a)
-            return n.frames;
-    return 0;
-}
-
-void check_algorithm_steps(PhaseAlgorithm a, int steps, const std::string &where) {
-    const int need = algorithm_frames(a);
-    if (need == 0) {
-        if (steps < 3 || steps > 64)
-            throw Error(where + ": nstep needs 3 to 64 steps, got " + std::to_string(steps));
-    } else if (steps != need) {
-        throw Error(where + ": algorithm " + algorithm_name(a) + " needs " + std::to_string(need) +
-                    " steps, got " + std::to_string(steps));
-    }
-}
-
-std::vector<double> algorithm_shifts(PhaseAlgorithm a, int steps) {
-    std::vector<double> d(static_cast<size_t>(steps));
-    for (int k = 0; k < steps; ++k) {
-        double v = 0;
-        switch (a) {
-            case PhaseAlgorithm::ThreeStep90:
-            case PhaseAlgorithm::FourStep:
-                v = k * kPi / 2;
-                break;
-            case PhaseAlgorithm::ThreeStep120:
-            case PhaseAlgorithm::NStep:
-                v = 2 * kPi * k / steps;
-                break;
-            case PhaseAlgorithm::Carre:
-                v = (k - 1.5) * kPi / 2;
-                break; // -3a, -a, a, 3a; a = pi/4
-            case PhaseAlgorithm::Hariharan5:
-                v = (k - 2) * kPi / 2;
-                break;
-            case PhaseAlgorithm::SevenStep:
-                v = (k - 3) * kPi / 3;
-                break;
-            case PhaseAlgorithm::EightStep:
-                v = (k - 3.5) * kPi / 2;
-                break;
-            case PhaseAlgorithm::TwelveStep:
-                v = (k - 5.5) * kPi / 3;
-                break;
-        }
-        d[static_cast<size_t>(k)] = v;
-    }
-    return d;
 }
 
 bool algorithm_is_linear(PhaseAlgorithm a) {
@@ -183,7 +102,18 @@ LinearEstimator linear_estimator(PhaseAlgorithm a, int steps) {
     return e;
 }
 
-static PhaseSample carre(const double *I) {
+// Carre's step: cos^2(a) of the half step a from the sine differences,
+//   (I0 - I3) / (I1 - I2) = sin(3a) / sin(a) = 4 cos^2(a) - 1,
+// as the least-squares solution of 4 c d12 = d12 + d03 with a pull `w` (DN^2) towards the
+// nominal c0 = cos^2(pi/4) = 1/2, which decides where d12 (prop. to sin(phi)) vanishes and the
+// samples do not determine the step; clamped to steps 2a in [0.45, 2.69] rad. See README.md,
+// "Carre".
+double carre_cos2(double d12, double d03, double w) {
+    const double c = (d12 * (d12 + d03) + 2 * w) / (4 * d12 * d12 + 4 * w);
+    return std::fmin(std::fmax(c, 0.05), 0.95);
+}
+
+static PhaseSample carre(const double *I, double w) {
     // Shifts -3a, -a, a, 3a (a unknown, 0 < a < pi/2):
     //   I0 - I3 = 2B sin(phi) sin(3a), I1 - I2 = 2B sin(phi) sin(a),
     //   (I1 + I2) - (I0 + I3) = 8 B cos(phi) sin^2(a) cos(a)
@@ -197,19 +127,22 @@ static PhaseSample carre(const double *I) {
         num = -num;
     PhaseSample out;
     out.phase = wrap_2pi(std::atan2(num, den));
-    // Modulation and background at the nominal step a = pi/4.
-    const double sa = std::sin(kPi / 4), ca = std::cos(kPi / 4);
-    const double bs = d12 / (2 * sa), bc = den / (8 * sa * sa * ca);
+    // Modulation and background at the pixel's own step: c = cos^2(a).
+    const double c = carre_cos2(d12, d03, w);
+    const double ca = std::sqrt(c), sa2 = 1 - c;
+    const double bs = d12 / (2 * std::sqrt(sa2)), bc = den / (8 * sa2 * ca);
     out.modulation = std::hypot(bs, bc);
-    // mean of cos(phi + delta) over the four nominal shifts: cos(phi) (cos 3a + cos a) / 2
-    out.background = (I[0] + I[1] + I[2] + I[3]) / 4 - bc * (std::cos(3 * kPi / 4) + ca) / 2;
+    // mean of cos(phi + delta) over the four shifts: cos(phi) (cos 3a + cos a) / 2, and
+    // cos 3a + cos a = 2 cos(a) (2 cos^2(a) - 1).
+    out.background = (I[0] + I[1] + I[2] + I[3]) / 4 - bc * ca * (2 * c - 1);
     return out;
 }
 
-PhaseSample estimate_phase(PhaseAlgorithm a, const double *samples, int steps) {
+PhaseSample estimate_phase(PhaseAlgorithm a, const double *samples, int steps, double full) {
     if (a == PhaseAlgorithm::Carre) {
         check_algorithm_steps(a, steps, "phase algorithm");
-        return carre(samples);
+        const double dn = 4 * full / 255; // four 8-bit steps, in the samples' units
+        return carre(samples, dn * dn);
     }
     const LinearEstimator e = linear_estimator(a, steps);
     double s = 0, c = 0, bg = 0;

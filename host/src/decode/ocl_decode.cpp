@@ -1,9 +1,10 @@
 // Host side of the decode kernels: buffers over the packed frame stack and the output images
 // (zero-copy where the device shares host memory), argument tables, launch, read back.
-#include "ocl/ocl_decode.hpp"
+#include "decode/ocl_decode.hpp"
 
 #include "core/aligned.hpp"
 #include "core/error.hpp"
+#include "decode/decode_shared.h"
 #include "decode/phase.hpp"
 
 #include <cmath>
@@ -14,6 +15,8 @@
 
 #include <sys/mman.h>
 
+extern const char fringe_cl_decode[];
+
 namespace fringe::ocl {
 
 using patterns::Axis;
@@ -22,22 +25,8 @@ using patterns::PhaseLevel;
 
 namespace {
 
-struct Buffer {
-    cl_mem mem = nullptr;
-    Buffer() = default;
-    Buffer(const Buffer &) = delete;
-    Buffer &operator=(const Buffer &) = delete;
-    ~Buffer() {
-        if (mem)
-            clReleaseMemObject(mem);
-    }
-};
-
 void make_input(Runtime &rt, Buffer &b, const void *data, size_t bytes) {
-    cl_int err = CL_SUCCESS;
-    b.mem = clCreateBuffer(rt.context(), CL_MEM_READ_ONLY | CL_MEM_USE_HOST_PTR, bytes,
-                           const_cast<void *>(data), &err);
-    check(err, "clCreateBuffer(input)");
+    wrap_input(rt, b, data, bytes, "clCreateBuffer(input)");
 }
 // Fresh output images are first touched by the kernel: one page fault per 4 KiB page costs
 // more than the decoding (a 1920x1200 float image is 2250 pages). Transparent huge pages, where
@@ -54,10 +43,7 @@ void advise_huge_pages(cv::Mat &m) {
 void make_output(Runtime &rt, Buffer &b, cv::Mat &m) {
     CV_Assert(m.isContinuous());
     advise_huge_pages(m);
-    cl_int err = CL_SUCCESS;
-    b.mem = clCreateBuffer(rt.context(), CL_MEM_WRITE_ONLY | CL_MEM_USE_HOST_PTR,
-                           m.total() * m.elemSize(), m.data, &err);
-    check(err, "clCreateBuffer(output)");
+    wrap_host(rt, b, m.data, m.total() * m.elemSize(), Access::WriteOnly, "clCreateBuffer(output)");
 }
 // Makes the device's writes visible in the host memory behind the buffer.
 void sync_output(Runtime &rt, Buffer &b, cv::Mat &m) {
@@ -92,22 +78,43 @@ void upload_frames(Runtime &rt, const io::FrameStack &frames, FrameBuffer &fb) {
     make_input(rt, fb.buf, src->data(), src->frame_bytes() * src->frames.size());
 }
 
+// The kernels know the algorithms by the ids of decode_shared.h.
+static_assert(int(patterns::PhaseAlgorithm::ThreeStep90) == DC_ALG_3STEP_90 &&
+                  int(patterns::PhaseAlgorithm::ThreeStep120) == DC_ALG_3STEP_120 &&
+                  int(patterns::PhaseAlgorithm::FourStep) == DC_ALG_4STEP &&
+                  int(patterns::PhaseAlgorithm::Carre) == DC_ALG_CARRE &&
+                  int(patterns::PhaseAlgorithm::Hariharan5) == DC_ALG_HARIHARAN5 &&
+                  int(patterns::PhaseAlgorithm::SevenStep) == DC_ALG_7STEP &&
+                  int(patterns::PhaseAlgorithm::EightStep) == DC_ALG_8STEP &&
+                  int(patterns::PhaseAlgorithm::TwelveStep) == DC_ALG_12STEP &&
+                  int(patterns::PhaseAlgorithm::NStep) == DC_ALG_NSTEP,
+              "patterns::PhaseAlgorithm and the DC_ALG_* ids of decode_shared.h differ");
+static_assert(sizeof(dc_level) == DC_LEVEL_SIZE && sizeof(dc_params) == DC_PARAMS_SIZE,
+              "decode_shared.h layouts");
+
 struct LevelTables {
-    std::vector<cl_int4> levels;
-    std::vector<float> periods, coef;
+    std::vector<dc_level> levels;
+    std::vector<float> coef;
 };
+// The level table of the kernels; throws fringe::Error for a level whose algorithm no kernel
+// evaluates (dc_level_eval), before anything runs.
 LevelTables level_tables(const std::vector<const PhaseLevel *> &lv) {
     LevelTables t;
     int offset = 0;
     for (const auto *l : lv) {
-        const bool linear = decode::algorithm_is_linear(l->algorithm);
-        cl_int4 v;
-        v.s[0] = l->first_frame;
-        v.s[1] = l->steps;
-        v.s[2] = linear ? 1 : 0;
-        v.s[3] = offset;
+        const int alg = static_cast<int>(l->algorithm);
+        const int how = dc_level_eval(alg);
+        if (how == DC_EVAL_UNSUPPORTED)
+            throw Error("OpenCL decode: phase algorithm id " + std::to_string(alg) + " (" +
+                        decode::algorithm_name(l->algorithm) + ") has no kernel");
+        const bool linear = how == DC_EVAL_LINEAR;
+        dc_level v{};
+        v.first_frame = l->first_frame;
+        v.steps = l->steps;
+        v.algorithm = alg;
+        v.coef_offset = offset;
+        v.period = static_cast<float>(l->period);
         t.levels.push_back(v);
-        t.periods.push_back(static_cast<float>(l->period));
         if (linear) {
             const auto e = decode::linear_estimator(l->algorithm, l->steps);
             for (int k = 0; k < l->steps; ++k) {
@@ -132,10 +139,18 @@ std::vector<const PhaseLevel *> axis_levels(const PatternSet &set, Axis axis) {
 }
 
 template <typename T> void arg(cl_kernel k, cl_uint i, const T &v) {
-    check(clSetKernelArg(k, i, sizeof(T), &v), "clSetKernelArg");
+    set_arg(k, i, v);
 }
 void arg_mem(cl_kernel k, cl_uint i, const Buffer &b) {
-    check(clSetKernelArg(k, i, sizeof(cl_mem), b.mem ? &b.mem : nullptr), "clSetKernelArg");
+    set_arg_mem(k, i, b);
+}
+
+// The decode program: every kernel of decode.cl, and the specialisations of psp_fixed16 (the
+// same source with the layout's -D definitions).
+const char *kBuildOptions = "-cl-fast-relaxed-math -cl-mad-enable";
+cl_kernel decode_kernel(Runtime &rt, const char *name, const std::string &defines = "") {
+    return rt.kernel("decode", fringe_cl_decode,
+                     std::string(kBuildOptions) + (defines.empty() ? "" : " ") + defines, name);
 }
 void launch(Runtime &rt, cl_kernel k, int npix) {
     const size_t local = 64;
@@ -187,11 +202,14 @@ std::string hex_float(float v) {
 }
 
 // The sums of one linear level as OpenCL C expressions of its samples (psp_fixed16's PSP_LEVEL
-// arguments): s and c in units of `scale`, a as it is. A sum whose non-zero weights share one
-// magnitude w (4-step: +-1/2; Schwider-Hariharan's sine, the 3-step-90 cosine) is w times an
-// integer sum of samples: written as integer additions and one conversion, exact. Otherwise a float
-// sum of weighted samples, zero weights left out. s and c share the scale of c when c is an integer
-// sum (atan2 needs only their ratio; the modulation is scaled once at the end).
+// arguments): s and c in units of `scale`, a as it is. A cosine sum whose non-zero weights share
+// one magnitude w (4-step: +-1/2; the 3-step-90 cosine) is w times an integer sum of samples:
+// written as integer additions and one conversion, exact; s then shares the scale w, as an
+// integer sum too where its weights have that magnitude (4-step), else as a float sum. Where the
+// cosine weights differ (Schwider-Hariharan: -1/4, 1/2, -1/4), both are float sums of weighted
+// samples, zero weights left out, its +-1/2 sine included (atan2 needs only the ratio of s and
+// c; the modulation is scaled once at the end). The background a is an integer sum times its
+// common weight where it has one.
 struct LevelSums {
     std::string s, c, a;
     float scale = 1.0f;
@@ -224,7 +242,7 @@ std::string float_sum(const std::vector<float> &w, int first, float unit) {
     return e.empty() ? "(float16)(0.0f)" : "(" + e + ")";
 }
 LevelSums level_sums(const LevelTables &t, int level, int steps) {
-    const int first = t.levels[static_cast<size_t>(level)].s[3];
+    const int first = t.levels[static_cast<size_t>(level)].coef_offset;
     std::vector<float> ws, wc, wa;
     for (int k = 0; k < steps; ++k) {
         const size_t o = 3 * static_cast<size_t>(first + k);
@@ -254,10 +272,11 @@ constexpr int kPspGroups = 2;
 struct PspJob::Impl {
     Runtime &rt;
     FrameBuffer fb;
-    Buffer blev, bper, bcoef, bprm, bratio, bratio2;
+    Buffer blev, bcoef, bprm, bratio, bratio2;
     PhaseOutputs o;
     cv::Mat &coord, &modulation, &phase, &mean, &reason;
-    std::vector<float> ratio, ratio2, prm;
+    std::vector<float> ratio, ratio2;
+    dc_params prm{};
     LevelTables t;
     cl_kernel k = nullptr;
     bool fixed = false;
@@ -282,23 +301,25 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
     j.t = level_tables(lv);
     const LevelTables &t = j.t;
     const float extent = static_cast<float>(extent_of(set, axis));
-    const float p0 = t.periods[0];
-    j.prm = {static_cast<float>(frames.full_scale()), extent, extent + 0.5f * (p0 - extent),
-             static_cast<float>(p.unwrap_tolerance),  0.0f,   static_cast<float>(p.shadow_level),
-             static_cast<float>(p.min_modulation)};
+    const float p0 = t.levels[0].period;
+    j.prm.full = static_cast<float>(frames.full_scale());
+    j.prm.extent = extent;
+    j.prm.top_wrap = extent + 0.5f * (p0 - extent);
+    j.prm.tol = static_cast<float>(p.unwrap_tolerance);
+    j.prm.shadow = static_cast<float>(p.shadow_level);
+    j.prm.minmod = static_cast<float>(p.min_modulation);
     j.ratio = ratio_min;
     make_input(rt, j.bratio, j.ratio.data(), j.ratio.size() * sizeof(float));
-    make_input(rt, j.blev, t.levels.data(), t.levels.size() * sizeof(cl_int4));
-    make_input(rt, j.bper, t.periods.data(), t.periods.size() * sizeof(float));
+    make_input(rt, j.blev, t.levels.data(), t.levels.size() * sizeof(dc_level));
     make_input(rt, j.bcoef, t.coef.data(), t.coef.size() * sizeof(float));
-    make_input(rt, j.bprm, j.prm.data(), j.prm.size() * sizeof(float));
+    make_input(rt, j.bprm, &j.prm, sizeof j.prm);
     alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, aux, j.o);
     bool all_linear = true;
     for (const auto *l : lv)
         all_linear &= decode::algorithm_is_linear(l->algorithm);
     j.fixed = all_linear && specialise;
     if (!j.fixed) {
-        j.k = rt.kernel("psp_decode");
+        j.k = decode_kernel(rt, "psp_decode");
         return;
     }
     // The layout as build-time constants: one program per layout, cached.
@@ -315,19 +336,19 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
     d << "-DPSP_T=" << (j.fb.is16 ? "ushort" : "uchar") << " -DPSP_NLEV=" << lv.size()
       << " -DPSP_NFRAMES=" << nframes << " -DPSP_GROUPS=" << kPspGroups
       << " -DPSP_AUX=" << (aux ? 1 : 0)
-      << " -DPSP_WRAP_ONCE=" << (j.prm[2] >= 0.75f * p0 && j.prm[2] < p0 ? 1 : 0);
+      << " -DPSP_WRAP_ONCE=" << (j.prm.top_wrap >= 0.75f * p0 && j.prm.top_wrap < p0 ? 1 : 0);
     std::vector<LevelSums> sums;
     for (size_t i = 0; i < lv.size(); ++i)
         sums.push_back(level_sums(t, static_cast<int>(i), lv[i]->steps));
     // Hexadecimal float literals: exact, and valid for every value including 0.
-    auto period = [&](size_t i) { return hex_float(t.periods[i]); };
+    auto period = [&](size_t i) { return hex_float(t.levels[i].period); };
     auto scale = [&](size_t i) { return hex_float(sums[i].scale); };
     list("PSP_PERIODS", period, lv.size());
     list("PSP_SCALES", scale, lv.size());
     d << " -DPSP_READS=";
     for (size_t i = 0; i < lv.size(); ++i)
         for (int k = 0; k < lv[i]->steps; ++k)
-            d << "PSP_READ(" << t.levels[i].s[3] + k << "," << lv[i]->first_frame + k << ")";
+            d << "PSP_READ(" << t.levels[i].coef_offset + k << "," << lv[i]->first_frame + k << ")";
     d << " -DPSP_LEVELS=";
     for (size_t i = 0; i < lv.size(); ++i)
         d << "PSP_LEVEL(" << i << "," << sums[i].s << "," << sums[i].c << "," << sums[i].a << ")";
@@ -342,7 +363,7 @@ PspJob::PspJob(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSta
             j.ratio2[i] = static_cast<float>(double(ratio_min[i]) * ratio_min[i] * k * k);
     }
     make_input(rt, j.bratio2, j.ratio2.data(), j.ratio2.size() * sizeof(float));
-    j.k = rt.specialized_kernel(d.str(), "psp_fixed16");
+    j.k = decode_kernel(rt, "psp_fixed16", d.str());
 }
 
 PspJob::~PspJob() = default;
@@ -369,15 +390,14 @@ void PspJob::run() {
         arg(k, 2, static_cast<cl_int>(j.fb.npix));
         arg(k, 3, static_cast<cl_int>(j.nlev));
         arg_mem(k, 4, j.blev);
-        arg_mem(k, 5, j.bper);
-        arg_mem(k, 6, j.bcoef);
-        arg_mem(k, 7, j.bprm);
-        arg_mem(k, 8, j.o.coord);
-        arg_mem(k, 9, j.o.mod);
-        arg_mem(k, 10, j.o.phase);
-        arg_mem(k, 11, j.o.mean);
-        arg_mem(k, 12, j.o.reason);
-        arg_mem(k, 13, j.bratio);
+        arg_mem(k, 5, j.bcoef);
+        arg_mem(k, 6, j.bprm);
+        arg_mem(k, 7, j.o.coord);
+        arg_mem(k, 8, j.o.mod);
+        arg_mem(k, 9, j.o.phase);
+        arg_mem(k, 10, j.o.mean);
+        arg_mem(k, 11, j.o.reason);
+        arg_mem(k, 12, j.bratio);
         launch(j.rt, k, j.fb.npix);
     }
     check(clFinish(j.rt.queue()), "clFinish");
@@ -408,30 +428,30 @@ void heterodyne(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameSt
     FrameBuffer fb;
     upload_frames(rt, frames, fb);
     const LevelTables t = level_tables(lv);
-    const std::vector<float> prm = {
-        static_cast<float>(frames.full_scale()), static_cast<float>(extent_of(set, axis)),
-        static_cast<float>(p.unwrap_tolerance), static_cast<float>(p.shadow_level),
-        static_cast<float>(p.min_modulation)};
-    Buffer blev, bper, bcoef, bprm;
-    make_input(rt, blev, t.levels.data(), t.levels.size() * sizeof(cl_int4));
-    make_input(rt, bper, t.periods.data(), t.periods.size() * sizeof(float));
+    dc_params prm{};
+    prm.full = static_cast<float>(frames.full_scale());
+    prm.extent = static_cast<float>(extent_of(set, axis));
+    prm.tol = static_cast<float>(p.unwrap_tolerance);
+    prm.shadow = static_cast<float>(p.shadow_level);
+    prm.minmod = static_cast<float>(p.min_modulation);
+    Buffer blev, bcoef, bprm;
+    make_input(rt, blev, t.levels.data(), t.levels.size() * sizeof(dc_level));
     make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
-    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
+    make_input(rt, bprm, &prm, sizeof prm);
     PhaseOutputs o;
     alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, true, o);
-    cl_kernel k = rt.kernel("heterodyne_decode");
+    cl_kernel k = decode_kernel(rt, "heterodyne_decode");
     arg_mem(k, 0, fb.buf);
     arg(k, 1, static_cast<cl_int>(fb.is16));
     arg(k, 2, static_cast<cl_int>(fb.npix));
     arg_mem(k, 3, blev);
-    arg_mem(k, 4, bper);
-    arg_mem(k, 5, bcoef);
-    arg_mem(k, 6, bprm);
-    arg_mem(k, 7, o.coord);
-    arg_mem(k, 8, o.mod);
-    arg_mem(k, 9, o.phase);
-    arg_mem(k, 10, o.mean);
-    arg_mem(k, 11, o.reason);
+    arg_mem(k, 4, bcoef);
+    arg_mem(k, 5, bprm);
+    arg_mem(k, 6, o.coord);
+    arg_mem(k, 7, o.mod);
+    arg_mem(k, 8, o.phase);
+    arg_mem(k, 9, o.mean);
+    arg_mem(k, 10, o.reason);
     launch(rt, k, fb.npix);
     sync_outputs(rt, o, coord, modulation, phase, mean, reason);
     check(clFinish(rt.queue()), "clFinish");
@@ -450,45 +470,42 @@ static void gray_on(Runtime &rt, const PatternSet &set, const patterns::GrayBloc
     if (lv.empty() && (set.white_frame < 0 || set.black_frame < 0))
         throw Error("gray: no white and black frames and no phase level to threshold against");
     const LevelTables t = level_tables(lv);
-    const std::vector<cl_int> ip = {set.white_frame,
-                                    set.black_frame,
-                                    g.first_frame,
-                                    g.bits,
-                                    g.unit,
-                                    g.inverse ? 1 : 0,
-                                    lv.empty() ? 0 : 1,
-                                    set.method == patterns::Method::GrayPsp ? 1 : 2};
     // The noise model as decode::gray_reference computes it (in float, the same way).
     const float fullf = static_cast<float>(full);
     const float read = static_cast<float>(p.gray_read_noise) * fullf;
-    const float shot = p.gray_full_well > 0 ? fullf / static_cast<float>(p.gray_full_well) : 0.0f;
-    const std::vector<float> prm = {fullf,
-                                    static_cast<float>(extent_of(set, g.axis)),
-                                    static_cast<float>(p.shadow_level),
-                                    static_cast<float>(p.min_modulation),
-                                    read * read,
-                                    shot,
-                                    static_cast<float>(p.gray_significance * p.gray_significance)};
-    Buffer bip, bprm, bcoef;
-    make_input(rt, bip, ip.data(), ip.size() * sizeof(cl_int));
-    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
-    cl_int4 level{};
+    dc_params prm{};
+    prm.full = fullf;
+    prm.extent = static_cast<float>(extent_of(set, g.axis));
+    prm.shadow = static_cast<float>(p.shadow_level);
+    prm.minmod = static_cast<float>(p.min_modulation);
+    prm.read2 = read * read;
+    prm.shot = p.gray_full_well > 0 ? fullf / static_cast<float>(p.gray_full_well) : 0.0f;
+    prm.z2 = static_cast<float>(p.gray_significance * p.gray_significance);
+    prm.white_frame = set.white_frame;
+    prm.black_frame = set.black_frame;
+    prm.gray_first = g.first_frame;
+    prm.gray_bits = g.bits;
+    prm.gray_unit = g.unit;
+    prm.gray_inverse = g.inverse ? 1 : 0;
+    prm.use_level = lv.empty() ? 0 : 1;
+    prm.max_undecidable = set.method == patterns::Method::GrayPsp ? 1 : 2;
+    Buffer bprm, blev, bcoef;
+    make_input(rt, bprm, &prm, sizeof prm);
     if (!lv.empty()) {
-        level = t.levels[0];
+        make_input(rt, blev, t.levels.data(), sizeof(dc_level));
         make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
     }
     make_output(rt, bcode, code);
     make_output(rt, breason, reason);
-    cl_kernel k = rt.kernel("gray_decode");
+    cl_kernel k = decode_kernel(rt, "gray_decode");
     arg_mem(k, 0, fb.buf);
     arg(k, 1, static_cast<cl_int>(fb.is16));
     arg(k, 2, static_cast<cl_int>(fb.npix));
-    arg_mem(k, 3, bip);
-    arg_mem(k, 4, bprm);
-    arg(k, 5, level);
-    arg_mem(k, 6, bcoef);
-    arg_mem(k, 7, bcode);
-    arg_mem(k, 8, breason);
+    arg_mem(k, 3, bprm);
+    arg_mem(k, 4, blev);
+    arg_mem(k, 5, bcoef);
+    arg_mem(k, 6, bcode);
+    arg_mem(k, 7, breason);
     launch(rt, k, fb.npix);
     check(clFinish(rt.queue()), "clFinish");
 }
@@ -525,19 +542,22 @@ void gray_psp(Runtime &rt, const PatternSet &set, Axis axis, const io::FrameStac
     Buffer bcode, bgreason;
     gray_on(rt, set, *g, fb, frames.full_scale(), p, code, greason, bcode, bgreason);
     const LevelTables t = level_tables(lv);
-    const std::vector<float> prm = {
-        static_cast<float>(frames.full_scale()), static_cast<float>(extent_of(set, axis)),
-        static_cast<float>(p.shadow_level), static_cast<float>(p.min_modulation), t.periods[0]};
-    Buffer bcoef, bprm;
+    dc_params prm{};
+    prm.full = static_cast<float>(frames.full_scale());
+    prm.extent = static_cast<float>(extent_of(set, axis));
+    prm.shadow = static_cast<float>(p.shadow_level);
+    prm.minmod = static_cast<float>(p.min_modulation);
+    Buffer blev, bcoef, bprm;
+    make_input(rt, blev, t.levels.data(), sizeof(dc_level));
     make_input(rt, bcoef, t.coef.data(), t.coef.size() * sizeof(float));
-    make_input(rt, bprm, prm.data(), prm.size() * sizeof(float));
+    make_input(rt, bprm, &prm, sizeof prm);
     PhaseOutputs o;
     alloc_outputs(rt, frames.size(), coord, modulation, phase, mean, reason, true, o);
-    cl_kernel k = rt.kernel("gray_psp_decode");
+    cl_kernel k = decode_kernel(rt, "gray_psp_decode");
     arg_mem(k, 0, fb.buf);
     arg(k, 1, static_cast<cl_int>(fb.is16));
     arg(k, 2, static_cast<cl_int>(fb.npix));
-    arg(k, 3, t.levels[0]);
+    arg_mem(k, 3, blev);
     arg_mem(k, 4, bcoef);
     arg_mem(k, 5, bprm);
     arg_mem(k, 6, bcode);
@@ -564,17 +584,15 @@ void mixed_pixels(Runtime &rt, const cv::Mat &modulation, const cv::Mat &mean, f
     make_input(rt, bmod, modulation.data, modulation.total() * sizeof(float));
     make_input(rt, bmean, mean.data, mean.total() * sizeof(float));
     auto in_out = [&](Buffer &b, cv::Mat &m) {
-        cl_int err = CL_SUCCESS;
-        b.mem = clCreateBuffer(rt.context(), CL_MEM_READ_WRITE | CL_MEM_USE_HOST_PTR,
-                               m.total() * m.elemSize(), m.data, &err);
-        check(err, "clCreateBuffer(in/out)");
+        wrap_host(rt, b, m.data, m.total() * m.elemSize(), Access::ReadWrite,
+                  "clCreateBuffer(in/out)");
     };
     in_out(breason, reason);
     if (!proj_x.empty())
         in_out(bx, proj_x);
     if (!proj_y.empty())
         in_out(by, proj_y);
-    cl_kernel k = rt.kernel("mixed_pixels");
+    cl_kernel k = decode_kernel(rt, "mixed_pixels");
     arg_mem(k, 0, bmod);
     arg_mem(k, 1, bmean);
     arg_mem(k, 2, breason);
@@ -594,6 +612,28 @@ void mixed_pixels(Runtime &rt, const cv::Mat &modulation, const cv::Mat &mean, f
     sync_output(rt, bx, proj_x);
     sync_output(rt, by, proj_y);
     check(clFinish(rt.queue()), "clFinish");
+}
+
+Runtime *decode_runtime(std::string *why) {
+    std::string reason;
+    Runtime *rt = Runtime::get(&reason);
+    if (rt) {
+        try {
+            program_origin(*rt);
+        } catch (const std::exception &e) {
+            reason = e.what();
+            rt = nullptr;
+        }
+    }
+    if (!rt && why)
+        *why = reason;
+    return rt;
+}
+
+std::string program_origin(Runtime &rt) {
+    std::string origin;
+    rt.program("decode", fringe_cl_decode, kBuildOptions, &origin);
+    return origin;
 }
 
 } // namespace fringe::ocl
