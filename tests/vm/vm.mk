@@ -15,11 +15,13 @@ test-vm: deps
 	  $(BUILD)/tests/firmware/fw_conformance
 	@BUILD=$(BUILD) tests/vm/run-all.sh
 
-# The controller's USB device core (firmware/usb/usbd.c, unchanged) built for Linux and served over
+# The controller's USB device core (firmware/usb/usbd.c and the ring it queues bulk IN in) built for Linux and served over
 # USB/IP to the guest's vhci_hcd.
-$(BUILD)/tests/vm/usbip_device: tests/vm/usbip_device.c firmware/usb/usbd.c firmware/usb/usbd.h firmware/usb/usb_std.h
+$(BUILD)/tests/vm/usbip_device: tests/vm/usbip_device.c firmware/usb/usbd.c firmware/usb/usbd.h \
+  firmware/usb/usb_std.h firmware/core/ring.c firmware/core/ring.h
 	@mkdir -p $(@D)
-	$(CC) -std=c11 -O2 -g -Wall -Wextra -Werror -Ifirmware -o $@ tests/vm/usbip_device.c firmware/usb/usbd.c
+	$(CC) -std=c11 -O2 -g -Wall -Wextra -Werror -Ifirmware -o $@ tests/vm/usbip_device.c \
+	  firmware/usb/usbd.c firmware/core/ring.c
 VM_TEST_BINS += $(BUILD)/tests/vm/usbip_device
 
 # Part of `make test` (1.5-2.5 minutes: one boot per line of run-all.sh).
