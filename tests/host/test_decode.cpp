@@ -266,7 +266,7 @@ void patterns_command_writes_a_set(void **) {
     assert_int_equal(r.rc, 0);
     expect_one_line_error(run("patterns --method zigzag --projector 320x200 --out " + dir),
                           "unknown method \"zigzag\"", "bad method");
-    expect_one_line_error(run("patterns --method psp --projector 320 --out " + dir), "WxH",
+    expect_one_line_error(run("patterns --method psp --projector 320 --out " + dir), "WIDTHxHEIGHT",
                           "bad size");
     expect_one_line_error(
         run("patterns --method psp --periods 100,20 --projector 320x200 --out " + dir),
