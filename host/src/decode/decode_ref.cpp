@@ -631,6 +631,42 @@ double coordinate_noise(const cv::Mat &proj_x, const cv::Mat &proj_y, const cv::
     return 1.4826 * static_cast<double>(*mid) / std::sqrt(6.0);
 }
 
+namespace {
+// Gaussian elimination with partial pivoting of the n x n system in m (right-hand side in column
+// 6); false when it is singular (relative pivot below 1e-12).
+bool solve_small(double (&m)[6][7], int n, double *x) {
+    double scale = 0;
+    for (int r = 0; r < n; ++r)
+        scale = std::fmax(scale, std::fabs(m[r][r]));
+    if (!(scale > 0))
+        return false;
+    for (int col = 0; col < n; ++col) {
+        int piv = col;
+        for (int r = col + 1; r < n; ++r)
+            if (std::fabs(m[r][col]) > std::fabs(m[piv][col]))
+                piv = r;
+        if (std::fabs(m[piv][col]) < 1e-12 * scale)
+            return false;
+        if (piv != col)
+            for (int cc = 0; cc < 7; ++cc)
+                std::swap(m[piv][cc], m[col][cc]);
+        for (int r = col + 1; r < n; ++r) {
+            const double f = m[r][col] / m[col][col];
+            for (int cc = col; cc < n; ++cc)
+                m[r][cc] -= f * m[col][cc];
+            m[r][6] -= f * m[col][6];
+        }
+    }
+    for (int r = n - 1; r >= 0; --r) {
+        double acc = m[r][6];
+        for (int cc = r + 1; cc < n; ++cc)
+            acc -= m[r][cc] * x[cc];
+        x[r] = acc / m[r][r];
+    }
+    return true;
+}
+} // namespace
+
 size_t reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm, int radius,
                              double support) {
     CV_Assert(points.type() == CV_32FC3 && limit_mm.type() == CV_32F &&
@@ -670,14 +706,18 @@ size_t reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &li
                 continue;
             // The limit where the surface is: a wrong point's own limit follows its wrong depth
             // (the depth of a unit grows with the distance), so the neighbours' median caps it.
-            const auto lmid = nl.begin() + static_cast<std::ptrdiff_t>(nl.size() / 2);
-            std::nth_element(nl.begin(), lmid, nl.end());
             const float own = limit_mm.at<float>(y, x);
-            const float lim = std::isfinite(own) ? std::fmin(own, *lmid) : *lmid;
+            float lim = own;
+            if (!nl.empty()) { // the neighbours' median
+                const auto lmid = nl.begin() + static_cast<std::ptrdiff_t>(nl.size() / 2);
+                std::nth_element(nl.begin(), lmid, nl.end());
+                lim = std::isfinite(own) ? std::fmin(own, *lmid) : *lmid;
+            }
             // A robust start: the slopes are the medians of the differences between horizontal
-            // and vertical neighbours in the window, the offset the median of what is left
-            // (wrong points, less than half, do not move a median); then least squares twice on
-            // the neighbours within the limit of the plane.
+            // (vertical) neighbours in the window, the offset the median of what is left (wrong
+            // points, less than half, do not move a median). A point on that plane with half the
+            // window on it stays; for the others least squares on the neighbours within the limit:
+            // a plane, then twice a quadric.
             auto median = [&](std::vector<float> &v) {
                 const auto m = v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2);
                 std::nth_element(v.begin(), m, v.end());
@@ -706,16 +746,24 @@ size_t reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &li
             for (size_t k = 0; k < nz.size(); ++k)
                 sorted.push_back(static_cast<float>(nz[k] - b * nx[k] - c * ny[k]));
             a = median(sorted);
-            // Then least squares on the neighbours within the limit of the model: a plane, then
-            // twice a quadric (a curved surface: a sphere's limb is not a plane over 7x7 pixels).
+            // (A sphere's limb is not a plane over 7x7 pixels: the quadric follows it.)
             double q[6] = {a, b, c, 0, 0, 0};
             auto model = [&](double u, double v) {
                 return q[0] + q[1] * u + q[2] * v + q[3] * u * u + q[4] * u * v + q[5] * v * v;
             };
+            auto accepted = [&]() {
+                size_t on = 0;
+                for (size_t n = 0; n < nz.size(); ++n)
+                    on += std::fabs(nz[n] - model(nx[n], ny[n])) <= lim;
+                return std::fabs(z0 - q[0]) <= lim &&
+                       static_cast<double>(on) >= support * static_cast<double>(nz.size());
+            };
+            // Most points lie on the robust plane already: the fits are for the others.
+            if (accepted())
+                continue;
             for (int pass = 0; pass < 3; ++pass) {
                 const int np = pass == 0 ? 3 : 6;
-                cv::Matx66d m = cv::Matx66d::zeros();
-                cv::Vec6d rhs = cv::Vec6d::all(0);
+                double m[6][7] = {}; // normal equations, right-hand side in column 6
                 int used = 0;
                 for (size_t n = 0; n < nz.size(); ++n) {
                     const double u = nx[n], v = ny[n], w = nz[n];
@@ -723,30 +771,24 @@ size_t reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &li
                         continue;
                     const double f[6] = {1, u, v, u * u, u * v, v * v};
                     for (int r = 0; r < np; ++r) {
-                        rhs[r] += f[r] * w;
-                        for (int cc = 0; cc < np; ++cc)
-                            m(r, cc) += f[r] * f[cc];
+                        m[r][6] += f[r] * w;
+                        for (int cc = r; cc < np; ++cc)
+                            m[r][cc] += f[r] * f[cc];
                     }
                     ++used;
                 }
                 if (used < 2 * np)
                     break; // too few to fit: keep the last model
-                cv::Mat mm(np, np, CV_64F), rr(np, 1, CV_64F), sol;
-                for (int r = 0; r < np; ++r) {
-                    rr.at<double>(r) = rhs[r];
-                    for (int cc = 0; cc < np; ++cc)
-                        mm.at<double>(r, cc) = m(r, cc);
-                }
-                if (!cv::solve(mm, rr, sol, cv::DECOMP_LU))
+                for (int r = 0; r < np; ++r)
+                    for (int cc = 0; cc < r; ++cc)
+                        m[r][cc] = m[cc][r];
+                double sol[6];
+                if (!solve_small(m, np, sol))
                     break; // degenerate neighbours (a line): keep the last model
                 for (int r = 0; r < 6; ++r)
-                    q[r] = r < np ? sol.at<double>(r) : 0.0;
+                    q[r] = r < np ? sol[r] : 0.0;
             }
-            size_t on = 0;
-            for (size_t n = 0; n < nz.size(); ++n)
-                on += std::fabs(nz[n] - model(nx[n], ny[n])) <= lim;
-            if (std::fabs(z0 - q[0]) > lim ||
-                static_cast<double>(on) < support * static_cast<double>(nz.size())) {
+            if (!accepted()) {
                 points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
                 reason.at<unsigned char>(y, x) = kDepthOutlier;
                 ++rejected;
