@@ -797,6 +797,38 @@ size_t reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &li
     return rejected;
 }
 
+void reject_depth_jumps(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm) {
+    CV_Assert(points.type() == CV_32FC3 && limit_mm.type() == CV_32F &&
+              limit_mm.size() == points.size() && reason.size() == points.size());
+    const cv::Mat src = points.clone();
+    for (int y = 0; y < src.rows; ++y)
+        for (int x = 0; x < src.cols; ++x) {
+            const cv::Vec3f c = src.at<cv::Vec3f>(y, x);
+            if (!std::isfinite(c[2]))
+                continue;
+            const float lim = limit_mm.at<float>(y, x);
+            int neighbours = 0, close = 0;
+            for (int dy = -1; dy <= 1; ++dy)
+                for (int dx = -1; dx <= 1; ++dx) {
+                    const int yy = y + dy, xx = x + dx;
+                    if ((!dx && !dy) || yy < 0 || xx < 0 || yy >= src.rows || xx >= src.cols)
+                        continue;
+                    const cv::Vec3f n = src.at<cv::Vec3f>(yy, xx);
+                    if (!std::isfinite(n[2]))
+                        continue;
+                    ++neighbours;
+                    close += std::fabs(n[2] - c[2]) <= lim;
+                }
+            // One of an isolated pair (two mixed pixels side by side at a depth edge agree with
+            // each other and with nothing else): with three or more valid neighbours, a point
+            // needs two within the limit. Lone points are reject_isolated()'s.
+            if (neighbours > 0 && close < (neighbours >= 3 ? 2 : 1)) {
+                points.at<cv::Vec3f>(y, x) = cv::Vec3f(kNaN, kNaN, kNaN);
+                reason.at<unsigned char>(y, x) = kDepthOutlier;
+            }
+        }
+}
+
 size_t reject_mixed_depth_edges(cv::Mat &points, const cv::Mat &modulation, cv::Mat &reason,
                                 const cv::Mat &limit_mm, float ratio) {
     CV_Assert(points.type() == CV_32FC3 && limit_mm.type() == CV_32F &&

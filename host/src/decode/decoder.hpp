@@ -205,6 +205,11 @@ void mixed_pixels_reference(const cv::Mat &modulation, const cv::Mat &mean, floa
 // than 6 valid neighbours are left to reject_isolated(). Returns the number rejected.
 size_t reject_depth_outliers(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm,
                              int radius = 3, double support = 0.5);
+// The quick depth test, for dense decoders that need no surface fit (FSI): rejects points whose
+// depth jumps by more than `limit_mm` (CV_32F per pixel, the centre pixel's) to all of their
+// valid 8-neighbours, or (with three or more valid neighbours) to all but one of them, so that
+// isolated pairs go too; sets kDepthOutlier and NaN in `points` (CV_32FC3).
+void reject_depth_jumps(cv::Mat &points, cv::Mat &reason, const cv::Mat &limit_mm);
 // The mixed-pixel test of the triangulated points: a valid point at a depth edge (a valid
 // 8-neighbour more than `limit_mm`, the point's own, CV_32F per pixel, away in depth) whose
 // modulation B is below `ratio` times the largest B of its 3x3 neighbourhood becomes

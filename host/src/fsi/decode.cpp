@@ -490,7 +490,7 @@ FsiResult decode(const FsiSet &s, const Spectra &sp, const geometry::Calibration
     if (prm.outlier_mm > 0) {
         const cv::Mat limit(res.points.size(), CV_32F,
                             cv::Scalar(static_cast<float>(prm.outlier_mm)));
-        decode::reject_depth_outliers(res.points, res.reason, limit);
+        decode::reject_depth_jumps(res.points, res.reason, limit);
         decode::reject_isolated(res.points, res.reason, limit, prm.coarse.speckle_size,
                                 prm.coarse.speckle_radius);
     }

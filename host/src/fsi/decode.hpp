@@ -39,7 +39,7 @@ struct FsiParams {
                                 // of full scale: shadow
     double min_peak = 0.004;    // direct peak above the floor below this fraction of full
                                 // scale: too weak to locate
-    double outlier_mm = 1.0;    // depth filters (decode::reject_depth_outliers, then
+    double outlier_mm = 1.0;    // depth filters (decode::reject_depth_jumps, then
                                 // reject_isolated with coarse.speckle_size); 0: off
     decode::DecodeParams coarse = coarse_defaults(); // thresholds of the coarse psp decode
     // The coarse set only picks the p x p tile, so its mixed-pixel test (finer level's
